@@ -327,6 +327,10 @@ def _describe(annotation: Any) -> str:
     return getattr(annotation, "__name__", str(annotation))
 
 
+def _join(where: str, key: str) -> str:
+    return f"{where} {key}" if where.endswith(":") else f"{where}.{key}"
+
+
 def build_dataclass(cls: type, data: Any, where: str) -> Any:
     """Build dataclass `cls` from a mapping, rejecting unknown keys and wrong types.
 
@@ -338,7 +342,7 @@ def build_dataclass(cls: type, data: Any, where: str) -> Any:
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
+        raise ConfigError(f"{where.rstrip(':')}: expected a mapping, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kwargs: dict[str, Any] = {}
@@ -347,22 +351,22 @@ def build_dataclass(cls: type, data: Any, where: str) -> Any:
             close = difflib.get_close_matches(str(key), list(fields), n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ConfigError(
-                f"{where}: unknown key {key!r}{hint} (known: {', '.join(fields)})"
+                f"{where.rstrip(':')}: unknown key {key!r}{hint} (known: {', '.join(fields)})"
             )
         annotation = hints[key]
         if dataclasses.is_dataclass(annotation):
-            kwargs[key] = build_dataclass(annotation, value, f"{where}.{key}")
+            kwargs[key] = build_dataclass(annotation, value, _join(where, key))
             continue
         ok, coerced = _type_ok(value, annotation)
         if not ok:
             raise ConfigError(
-                f"{where}.{key}: expected {_describe(annotation)}, got {value!r}"
+                f"{_join(where, key)}: expected {_describe(annotation)}, got {value!r}"
             )
         kwargs[key] = coerced
     try:
         return cls(**kwargs)
     except ConfigError as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+        raise ConfigError(f"{where.rstrip(':')}: {exc}") from None
 
 
 def read_yaml(path: str | Path) -> Any:
@@ -390,7 +394,7 @@ def load_config(path: str | Path | None = None) -> WalkerConfig:
     """Load a configuration YAML file; None gives the SPEC defaults."""
     if path is None:
         return WalkerConfig()
-    return config_from_dict(read_yaml(path), str(path))
+    return config_from_dict(read_yaml(path), f"{path}:")
 
 
 def apply_params(config: WalkerConfig, path: str | Path) -> WalkerConfig:

@@ -1,0 +1,68 @@
+"""The `walker` command: composes one module per command.
+
+Errors a user can cause are `WalkerError`s: they become one red line on stderr and exit code 2
+(CONTRACTS.md); a runtime fault (`HardwareError`, `SimulationError`) exits 3. Anything else is a
+bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+import typer
+from typer.core import TyperGroup
+
+from walker.errors import HardwareError, SimulationError, WalkerError
+
+
+def error_exit(exc: WalkerError) -> int:
+    """Print a WalkerError as one line on stderr and return its exit code."""
+    from rich.console import Console
+
+    Console(stderr=True, highlight=False, soft_wrap=True).print(
+        f"[bold red]error:[/] {exc}", markup=True
+    )
+    return 3 if isinstance(exc, (HardwareError, SimulationError)) else 2
+
+
+class WalkerGroup(TyperGroup):
+    """Root group: turns a WalkerError anywhere below it into one line and an exit code."""
+
+    def invoke(self, ctx):  # type: ignore[no-untyped-def]
+        try:
+            return super().invoke(ctx)
+        except WalkerError as exc:
+            raise typer.Exit(error_exit(exc)) from None
+
+
+app = typer.Typer(
+    cls=WalkerGroup,
+    name="walker",
+    help="Admittance control, local planning and physics-in-the-loop tests for smart rollators.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _register() -> None:
+    # Imported here so `walker --help` stays the only place that loads every command.
+    from walker.cli import config_cmd, plan
+
+    app.command("plan")(plan.plan)
+    app.add_typer(config_cmd.app, name="config")
+    for optional in ("sim", "identify", "run"):
+        try:
+            module = __import__(f"walker.cli.{optional}_cmd", fromlist=["register"])
+        except ModuleNotFoundError as exc:
+            if exc.name != f"walker.cli.{optional}_cmd":
+                raise
+            continue
+        module.register(app)
+
+
+_register()
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
