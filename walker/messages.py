@@ -61,18 +61,64 @@ class LaserScan:
     range_min: float
     range_max: float
     ranges: NDArray[np.float64] = field(repr=False)
+    intensities: NDArray[np.float64] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         r = np.asarray(self.ranges, dtype=np.float64)
         if r.ndim != 1 or r.size == 0:
             raise InputError(f"scan ranges must be a non-empty 1-D array, got shape {r.shape}")
-        if not (self.angle_increment > 0 and math.isfinite(self.angle_increment)):
+        if not math.isfinite(self.angle_min):
+            raise InputError(f"scan angle_min must be finite, got {self.angle_min}")
+        if not (math.isfinite(self.angle_increment) and self.angle_increment > 0):
             raise InputError(f"scan angle_increment must be > 0, got {self.angle_increment}")
         if not (0 <= self.range_min < self.range_max):
             raise InputError(
                 f"scan needs 0 <= range_min < range_max, got {self.range_min}, {self.range_max}"
             )
+        if np.any(r < 0):
+            i = int(np.flatnonzero(r < 0)[0])
+            raise InputError(f"scan range {i} is negative ({r[i]}); use inf or NaN for no data")
+        if self.intensities is not None:
+            inten = np.asarray(self.intensities, dtype=np.float64)
+            if inten.shape != r.shape:
+                raise InputError(
+                    f"scan has {r.size} ranges but {inten.size} intensities; lengths must match"
+                )
+            object.__setattr__(self, "intensities", inten)
         object.__setattr__(self, "ranges", r)
+
+    @classmethod
+    def from_ros(
+        cls,
+        stamp_s: float,
+        angle_min: float,
+        angle_max: float,
+        angle_increment: float,
+        range_min: float,
+        range_max: float,
+        ranges: NDArray[np.float64],
+        intensities: NDArray[np.float64] | None = None,
+    ) -> LaserScan:
+        """Build from all `sensor_msgs/LaserScan` fields, checking the beam count.
+
+        Raises:
+            InputError: when len(ranges) differs from
+                round((angle_max - angle_min) / angle_increment) + 1.
+        """
+        if not (math.isfinite(angle_max) and math.isfinite(angle_increment) and angle_increment > 0):
+            raise InputError(
+                f"scan angle_max/angle_increment must be finite and > 0, got "
+                f"{angle_max}, {angle_increment}"
+            )
+        expected = int(round((angle_max - angle_min) / angle_increment)) + 1
+        n = int(np.asarray(ranges).size)
+        if n != expected:
+            raise InputError(
+                f"scan has {n} ranges but angle_min..angle_max at angle_increment gives "
+                f"{expected} beams"
+            )
+        return cls(stamp_s, angle_min, angle_increment, range_min, range_max,
+                   np.asarray(ranges, dtype=np.float64), intensities)
 
     @property
     def n_beams(self) -> int:

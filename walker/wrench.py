@@ -43,9 +43,9 @@ Resolution (where SPEC 2 and thesis 5.1.2 leave room; these are the choices impl
    starts at the same instant: a push inside the capture window becomes part of the bias until
    release. This limitation comes from the thesis' method and is not an artefact of the
    implementation.
-4. A handle becomes ENGAGED when either of its two channels departs from rest. This covers a
-   palm push that barely loads the grip axis. It is the hands-on signal of the handle. It
-   returns to AT_REST only when both channels are at rest *relative to the static bias*
+4. A handle becomes ENGAGED when its grip channel departs from rest (SPEC 2 Resolution:
+   hands-on comes from the grip axis), so a push on a handle nobody holds (a bump, a bag hung
+   on it) never moves the robot. ENGAGED is the hands-on signal of the handle. It returns to AT_REST only when both channels are at rest *relative to the static bias*
    (unloaded), which needs a full deviation buffer of rest (`n_deviations` samples, 0.8 s by
    default). The bias then goes back to the static bias.
 5. A wrench with a non-finite value in any of its six axes raises `InputError`, even in the axes
@@ -307,8 +307,8 @@ def _axis_slot(axis: str) -> tuple[bool, int]:
 class HandleProcessor:
     """One handle sensor: push and grip channels, bias state machine, hands-on (SPEC 2).
 
-    AT_REST: readings are corrected by the static bias. When either channel departs from rest,
-    the handle becomes ENGAGED (hands on). Each channel's online bias is the mean of the first
+    AT_REST: readings are corrected by the static bias. When the grip channel departs from
+    rest, the handle becomes ENGAGED (hands on). Each channel's online bias is the mean of the first
     `window_samples` engaged samples (Resolution 3), and it stays fixed while the handle is
     engaged. When both channels are at rest relative to the static bias, the handle goes back to
     AT_REST and the static bias.
@@ -402,7 +402,7 @@ class HandleProcessor:
                 if self._capture_left == 0:
                     push.fix_bias()
                     grip.fix_bias()
-        elif not (push.at_rest and grip.at_rest):
+        elif not grip.at_rest:
             self._engaged = True
             # The departing sample is the first of the capture window (Resolution 3).
             self._capture_left = self.config.window_samples - 1

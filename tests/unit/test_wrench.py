@@ -291,11 +291,13 @@ def test_push_sign_flips_the_push() -> None:
     hp.tare([reading(0.0, 0.0)] * 10)
     for _ in range(100):
         hp.update(reading(0.0, 0.0))
-    # A push without grip also engages the handle (either channel departs).
+    # A push without grip does not engage the handle: hands-on comes from the grip axis.
     for _ in range(cfg.window_samples):
-        hp.update(reading(-1.0, 0.0))
+        assert not hp.update(reading(-6.0, 0.0)).hands_on
+    for _ in range(cfg.window_samples):
+        hp.update(reading(-1.0, 2.0))
     assert hp.hands_on
-    assert hp.update(reading(-6.0, 0.0)).push_n == pytest.approx(5.0)
+    assert hp.update(reading(-6.0, 2.0)).push_n == pytest.approx(5.0)
 
 
 def test_axis_mapping_is_configuration() -> None:
