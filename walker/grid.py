@@ -32,6 +32,7 @@ from walker.messages import LaserScan, Pose2D
 
 FREE, OCCUPIED, UNSEEN = 0, 1, 2
 _NO_HIT = np.iinfo(np.int16).max
+SURFACE_NUDGE_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -161,7 +162,9 @@ def scan_endpoints(scan: LaserScan, config: GridConfig) -> NDArray[np.float64]:
     valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
     lx, ly, lyaw = _lidar_in_robot(config)
     ang = scan.angles[valid] + lyaw
-    rv = r[valid]
+    # A return lies on the obstacle's surface, i.e. on a cell boundary for walls aligned with
+    # the grid; 1 mm further along the beam it is inside the cell it hit, whichever side.
+    rv = r[valid] + SURFACE_NUDGE_M
     return np.stack([lx + rv * np.cos(ang), ly + rv * np.sin(ang)], axis=1)
 
 

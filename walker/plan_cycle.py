@@ -1,0 +1,117 @@
+"""One planning cycle on a scan cast from a map: what `walker plan` shows (CONTRACTS.md).
+
+The robot is at rest before the cycle and has no votes yet; the command is the SPEC 9
+command for the given intention (u_d, omega_d), with the base's velocity limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from walker.config import WalkerConfig
+from walker.controller import Controller, PlanResult, velocity_limits
+from walker.maps import OccupancyMap, load_map, shipped_map
+from walker.messages import Command, LaserScan, Pose2D
+from walker.raycast import cast_scan, lidar_pose_in_map
+from walker.shared_control import AngularCommand, damping_for
+
+
+@dataclass(frozen=True)
+class PlanReport:
+    """Result of `plan_on_map`: inputs, the scan, the plan and the command."""
+
+    map_path: Path | None
+    occ_map: OccupancyMap
+    pose: Pose2D
+    u_d: float
+    omega_d: float
+    phi_h: float
+    scan: LaserScan
+    plan: PlanResult
+    angular: AngularCommand
+    command: Command
+    damping_ns_per_m: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The CONTRACTS.md `walker plan --json` object (extra keys allowed)."""
+        sel = self.plan.selected
+        return {
+            "state": self.plan.state,
+            "levels": [
+                {
+                    "radius_m": lv.radius_m,
+                    "n_paths": lv.n_paths,
+                    "n_free": lv.n_free,
+                    "clusters": [
+                        {
+                            "phi_rad": c.phi_rad,
+                            "span_m": c.span_m,
+                            "kappa": c.kappa,
+                            "kappa_min": c.kappa_min,
+                            "kappa_max": c.kappa_max,
+                        }
+                        for c in lv.clusters
+                    ],
+                }
+                for lv in self.plan.levels
+            ],
+            "selected": None
+            if sel is None
+            else {
+                "level_radius_m": sel.level_radius_m,
+                "phi_rad": sel.phi_rad,
+                "span_m": sel.span_m,
+                "kappa": sel.kappa,
+            },
+            "command": {"u_cmd": self.command.u_mps, "omega_cmd": self.command.omega_radps},
+            "damping": {"linear_ns_per_m": self.damping_ns_per_m},
+            "intention": {"u_d": self.u_d, "omega_d": self.omega_d, "phi_h": self.phi_h},
+            "pose": {"x_m": self.pose.x_m, "y_m": self.pose.y_m, "yaw_rad": self.pose.yaw_rad},
+            "alpha": self.angular.alpha,
+            "beta": self.angular.beta,
+            "phi_shared": self.angular.phi_shared,
+        }
+
+
+def resolve_map(name_or_path: str | Path) -> Path:
+    """A map YAML path as given, or a map shipped in `worlds/` by name."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") and p.exists():
+        return p
+    if p.is_dir() or (p.suffix in (".yaml", ".yml") and not p.exists() and p.parent != Path(".")):
+        return p  # let load_map report the missing file with its path
+    return shipped_map(str(name_or_path))
+
+
+def plan_on_map(
+    map_name_or_path: str | Path,
+    pose: Pose2D,
+    u_d: float = 0.0,
+    omega_d: float = 0.0,
+    config: WalkerConfig | None = None,
+) -> PlanReport:
+    """Cast a scan from the map at the pose and run one planning cycle on it."""
+    config = config or WalkerConfig()
+    path = resolve_map(map_name_or_path)
+    occ_map = load_map(path)
+    scan = cast_scan(occ_map, lidar_pose_in_map(pose, config.grid), config.lidar)
+    controller = Controller(config)
+    phi_h = config.k_max * omega_d
+    plan = controller.plan(scan, phi_h, now_s=0.0)
+    _, raw, angular = controller.command_for(plan, u_d, omega_d)
+    command = velocity_limits(raw, config.limits)
+    return PlanReport(
+        map_path=path,
+        occ_map=occ_map,
+        pose=pose,
+        u_d=u_d,
+        omega_d=omega_d,
+        phi_h=phi_h,
+        scan=scan,
+        plan=plan,
+        angular=angular,
+        command=command,
+        damping_ns_per_m=damping_for(plan.state, config.damping),
+    )
