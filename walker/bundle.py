@@ -29,6 +29,13 @@ def kappa_from_phi(phi: ArrayLike, radius_m: float) -> NDArray[np.float64]:
     return np.where(np.abs(phi) < _QUARTER, arc, line)
 
 
+def curvature(phi: float, radius_m: float) -> float:
+    """Scalar T-20, for the few per-cluster values where numpy's call overhead dominates."""
+    if abs(phi) < _QUARTER:
+        return 2.0 * math.sin(phi) / radius_m
+    return math.copysign(1.0, phi) / (radius_m * math.cos(phi))
+
+
 def phi_from_kappa(kappa: ArrayLike, radius_m: float) -> NDArray[np.float64]:
     """Inverse of T-20 (T-21 with the acos branch, SPEC 5 Resolution).
 
@@ -87,6 +94,9 @@ class PathBundle:
         points_m: sample points, shape (n_paths, n_max, 2), padded with the end point.
         arclength_m: arc length of each sample, shape (n_paths, n_max), padded with the length.
         n_samples: number of real samples per path (the last one is the end point).
+        reach_before: shape (n_paths, n_max + 1); entry j is the arc length of the last sample
+            before sample j (0 for j = 0), so a path first blocked at sample j reaches
+            `reach_before[p, j]`, and a free path (j = n_samples) its full length.
     """
 
     radius_m: float
@@ -96,6 +106,7 @@ class PathBundle:
     points_m: NDArray[np.float64] = field(repr=False)
     arclength_m: NDArray[np.float64] = field(repr=False)
     n_samples: NDArray[np.int64] = field(repr=False)
+    reach_before: NDArray[np.float64] = field(repr=False)
 
     @property
     def n_paths(self) -> int:
@@ -131,4 +142,5 @@ def make_bundle(
         points_m=points,
         arclength_m=arclength,
         n_samples=n_samples,
+        reach_before=np.concatenate([np.zeros((n_paths, 1)), arclength], axis=1),
     )

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from walker.bundle import kappa_from_phi
+from walker.bundle import curvature
 from walker.record import Cluster
 
 
@@ -47,15 +47,14 @@ def find_clusters(
         if span <= w_span_m:
             continue
         phi_c = 0.5 * (phi_l + phi_k)
-        k = kappa_from_phi([phi_c, phi_l, phi_k], radius_m)
         clusters.append(
             Cluster(
                 level_radius_m=float(radius_m),
                 phi_rad=phi_c,
                 span_m=span,
-                kappa=float(k[0]),
-                kappa_min=float(k[1]),
-                kappa_max=float(k[2]),
+                kappa=curvature(phi_c, radius_m),
+                kappa_min=curvature(phi_l, radius_m),
+                kappa_max=curvature(phi_k, radius_m),
                 first_index=first,
                 last_index=last,
             )

@@ -78,11 +78,7 @@ def plan_levels(g: GridGeometry, grid: LocalGrid, config: WalkerConfig) -> tuple
     for i, bundle in enumerate(g.bundles):
         hit = first_collisions(grid, i)
         free = hit >= bundle.n_samples
-        rows = np.arange(bundle.n_paths)
-        # Reach: arc length of the last sample before the collision (full length when free).
-        last_ok = np.clip(np.minimum(hit, bundle.n_samples) - 1, 0, None)
-        reach = np.where(free, bundle.lengths_m, bundle.arclength_m[rows, last_ok])
-        reach = np.where(hit == 0, 0.0, reach)
+        reach = bundle.reach_before[np.arange(bundle.n_paths), hit]
         clusters = find_clusters(
             free, bundle.phis_rad, bundle.radius_m, config.clusters.c_sep, config.clusters.w_span_m
         )

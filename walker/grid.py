@@ -19,6 +19,7 @@ added to the scan's).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -46,6 +47,9 @@ class GridGeometry:
         nx, ny: number of columns (along x) and rows (along y).
         centres_m: cell centres, shape (ny * nx, 2), row-major (index = row * nx + col).
         in_footprint: cells inside the footprint circle (always free), shape (ny * nx,).
+        centre_dist_m: distance of each cell centre from the rotation axis, shape (ny * nx,).
+        near_paths: cells within the inflation radius of some path sample, shape (ny * nx,);
+            only these can block a path, so the collision test gathers only their rows.
         first_hit: per level, int16 (ny * nx, n_paths): index of the first sample of each path
             within the footprint radius of the cell, or int16 max if none.
     """
@@ -58,6 +62,8 @@ class GridGeometry:
     ny: int
     centres_m: NDArray[np.float64] = field(repr=False)
     in_footprint: NDArray[np.bool_] = field(repr=False)
+    centre_dist_m: NDArray[np.float64] = field(repr=False)
+    near_paths: NDArray[np.bool_] = field(repr=False)
     first_hit: tuple[NDArray[np.int16], ...] = field(repr=False)
 
     @property
@@ -86,7 +92,8 @@ def make_geometry(config: GridConfig, bundles: tuple[PathBundle, ...]) -> GridGe
     centres = np.stack(
         [x0 + (cols.ravel() + 0.5) * res, y0 + (rows.ravel() + 0.5) * res], axis=1
     )
-    in_footprint = np.hypot(centres[:, 0], centres[:, 1]) <= r_f
+    centre_dist = np.hypot(centres[:, 0], centres[:, 1])
+    in_footprint = centre_dist <= r_f
     tree = cKDTree(centres)
     first_hit = []
     for bundle in bundles:
@@ -112,11 +119,13 @@ def make_geometry(config: GridConfig, bundles: tuple[PathBundle, ...]) -> GridGe
         ny=ny,
         centres_m=centres,
         in_footprint=in_footprint,
+        centre_dist_m=centre_dist,
+        near_paths=np.logical_or.reduce([(t != _NO_HIT).any(axis=1) for t in first_hit]),
         first_hit=tuple(first_hit),
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class LocalGrid:
     """One cycle's local grid.
 
@@ -144,12 +153,16 @@ class LocalGrid:
         labels[occupied] = OCCUPIED
         return labels.reshape(g.ny, g.nx)
 
+    @functools.cached_property
+    def blocking_cells(self) -> NDArray[np.int64]:
+        """The obstacle cells near enough to some path to block it."""
+        return self.obstacle_cells[self.geometry.near_paths[self.obstacle_cells]]
+
     def obstacle_distance_m(self) -> float:
         """Distance (m) from the rotation axis to the nearest obstacle cell centre (inf if none)."""
         if self.obstacle_cells.size == 0:
             return math.inf
-        c = self.geometry.centres_m[self.obstacle_cells]
-        return float(np.sqrt((c * c).sum(axis=1).min()))
+        return float(self.geometry.centre_dist_m[self.obstacle_cells].min())
 
 
 def _lidar_in_robot(config: GridConfig) -> tuple[float, float, float]:
@@ -161,11 +174,23 @@ def scan_endpoints(scan: LaserScan, config: GridConfig) -> NDArray[np.float64]:
     r = scan.ranges
     valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
     lx, ly, lyaw = _lidar_in_robot(config)
-    ang = scan.angles[valid] + lyaw
+    cos_a, sin_a = _beam_directions(scan.angle_min + lyaw, scan.angle_increment, scan.n_beams)
     # A return lies on the obstacle's surface, i.e. on a cell boundary for walls aligned with
     # the grid; 1 mm further along the beam it is inside the cell it hit, whichever side.
     rv = r[valid] + SURFACE_NUDGE_M
-    return np.stack([lx + rv * np.cos(ang), ly + rv * np.sin(ang)], axis=1)
+    return np.stack([lx + rv * cos_a[valid], ly + rv * sin_a[valid]], axis=1)
+
+
+@functools.lru_cache(maxsize=16)
+def _beam_directions(
+    angle_min: float, increment: float, n: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Unit vectors of a scan geometry; a lidar keeps one geometry, so this is computed once."""
+    ang = angle_min + increment * np.arange(n)
+    cos_a, sin_a = np.cos(ang), np.sin(ang)
+    cos_a.setflags(write=False)
+    sin_a.setflags(write=False)
+    return cos_a, sin_a
 
 
 def _seen_free(g: GridGeometry, scan: LaserScan) -> NDArray[np.bool_]:
@@ -204,7 +229,10 @@ def build_grid(
         parts.append(static_map_points_m)
     if parts:
         idx, inside = g.cell_index(np.concatenate(parts) if len(parts) > 1 else parts[0])
-        occupied = np.unique(idx[inside])
+        # A mask over the cells dedups faster than sorting the ~1000 returns.
+        mask = np.zeros(g.nx * g.ny, dtype=bool)
+        mask[idx[inside]] = True
+        occupied = np.flatnonzero(mask)
     else:
         occupied = np.empty(0, dtype=np.int64)
     occupied = occupied[~g.in_footprint[occupied]]
@@ -220,9 +248,10 @@ def first_collisions(grid: LocalGrid, level: int) -> NDArray[np.int64]:
     """Index of the first colliding sample of every path of a level (n_samples if free)."""
     g = grid.geometry
     bundle = g.bundles[level]
-    if grid.obstacle_cells.size == 0:
+    cells = grid.blocking_cells
+    if cells.size == 0:
         return bundle.n_samples.copy()
-    hit = g.first_hit[level][grid.obstacle_cells].min(axis=0).astype(np.int64)
+    hit = g.first_hit[level][cells].min(axis=0).astype(np.int64)
     return np.minimum(hit, bundle.n_samples)
 
 

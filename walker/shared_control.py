@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from walker.bundle import kappa_from_phi
+from walker.bundle import curvature
 from walker.config import DampingConfig, SharedControlConfig
 from walker.record import Cluster, State
 
@@ -77,7 +77,7 @@ def angular_command(
     alpha = alpha_from_span(chosen.span_m, config.alpha_span_low_m, config.alpha_span_high_m)
     beta = beta_from_span(chosen.span_m, config.beta_span_m)
     phi_s = shared_angle(alpha, phi_h, chosen.phi_rad)
-    kappa_s = float(kappa_from_phi(phi_s, chosen.level_radius_m))
+    kappa_s = curvature(phi_s, chosen.level_radius_m)
     if abs(u_d) < config.turn_in_place_speed_mps:
         # T-31 limits vanish at u_d = 0 (SPEC 9 Resolution): turn in place if there is room.
         omega = omega_d if turn_in_place_free else 0.0

@@ -1,0 +1,225 @@
+"""Generate the maps shipped in `walker.worlds` (SPEC 5 local grid inputs, SPEC 10 experiments).
+
+Run ``python -m walker.worlds.build_maps`` (optionally ``--out DIR``) to rewrite every
+``<name>.yaml`` + ``<name>.pgm`` beside this file; the output is byte-for-byte deterministic.
+
+Each map is described in metres in its own map frame as a union of free rectangles (the rooms
+and corridors a person can walk in) plus obstacle rectangles inside them (desks, pillars, a wall
+with a door). Walls are every cell within `WALL_THICKNESS_M` (square neighbourhood) of the free
+space that is not free itself, so rooms and corridors are closed, and corners are square. Cells
+further out are unknown, as in a GMapping map. All geometry lies on the 0.05 m grid, so cell
+boundaries fall exactly on the numbers below and hand-computed ranges hold.
+
+The rollator is about 0.7 m wide and the controller inflates obstacles by 0.35 m (SPEC 5), so a
+2.0 m corridor leaves a 0.6 m wide band for the robot's centre, and a 0.9 m door 0.2 m.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from walker.maps import OccupancyMap, load_map, save_map
+from walker.messages import Pose2D
+
+RESOLUTION_M = 0.05
+WALL_THICKNESS_M = 0.2
+# Unknown band around the outer walls, so the image looks like a mapped building.
+UNKNOWN_MARGIN_M = 0.5
+
+Rect = tuple[float, float, float, float]  # (x_min, y_min, x_max, y_max), metres, map frame
+
+# --- open_hall: an empty square hall centred on the map frame origin.
+HALL_HALF_SIDE_M = 10.0  # free interior is [-10, 10] x [-10, 10]: 20 m x 20 m
+
+# --- straight_wall: one long wall inside a closed hall.
+WALL_FACE_X_M = 2.0  # the face towards -x; the wall occupies x in [2.0, 2.2]
+WALL_HALF_LENGTH_M = 8.0  # wall spans y in [-8, 8]; 2 m gaps to the hall walls at y = +-10
+STRAIGHT_HALL_HALF_SIDE_M = 10.0  # surrounding hall [-10, 10] x [-10, 10]
+
+# --- t_junction: a stem along +x meets a crossing corridor along y.
+CORRIDOR_WIDTH_M = 2.0  # stem and crossing corridor (free width between wall faces)
+STEM_CENTRE_Y_M = 0.0
+STEM_START_X_M = -6.0  # closed by an end wall whose face is at this x
+JUNCTION_X_M = 2.0  # the stem's side walls end here: the junction opening begins
+BRANCH_END_Y_M = 7.0  # end walls of the crossing corridor at y = +-7 (7 m from the stem axis)
+# The crossing corridor's far wall faces the stem at x = JUNCTION_X_M + CORRIDOR_WIDTH_M = 4.0.
+
+# --- crossroads: two corridors crossing at the origin.
+CROSS_CORRIDOR_WIDTH_M = 2.0
+CROSS_ARM_LENGTH_M = 7.0  # end walls at 7 m from the origin along +-x and +-y
+
+# --- doorway: two rooms and a door between them.
+ROOM_SIZE_M = 6.0  # each room is 6 m x 6 m
+DOOR_WALL_X_M = 2.0  # face of the dividing wall in room A; it occupies x in [2.0, 2.2]
+DOOR_WIDTH_M = 0.9  # clear opening, centred on y = DOOR_CENTRE_Y_M
+DOOR_CENTRE_Y_M = 0.0
+# Room A is x in [-4, 2], room B x in [2.2, 8.2]; both y in [-3, 3].
+
+# --- lab: NTUA Robotics Lab (thesis Fig. 12), frame at the Experiments Space's lower-left corner.
+EXPERIMENTS_SPACE: Rect = (0.0, 0.0, 6.0, 5.0)  # 6 m x 5 m, data collection and experiments
+LAB_DIVIDER_X_M = 6.0  # wall between the spaces occupies x in [6.0, 6.2]
+LAB_OPENING_M = 1.5  # opening in the divider, centred on y = LAB_OPENING_CENTRE_Y_M
+LAB_OPENING_CENTRE_Y_M = 2.5
+TEST_DRIVE_SPACE: Rect = (6.2, -1.5, 18.2, 6.5)  # 12 m x 8 m, larger and more realistic
+LAB_DESKS: tuple[Rect, ...] = (
+    (0.0, 4.2, 1.6, 5.0),  # desk against the top wall, left
+    (3.0, 0.0, 4.6, 0.8),  # desk against the bottom wall
+)
+LAB_PILLARS: tuple[Rect, ...] = (
+    (10.0, 4.3, 10.4, 4.7),  # 0.4 m square pillars, off the straight line from the opening
+    (14.0, 0.3, 14.4, 0.7),
+)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Free space and obstacles of one map, metres in the map frame."""
+
+    free: tuple[Rect, ...]
+    obstacles: tuple[Rect, ...] = ()
+
+
+def _cells(value_m: float, origin_m: float) -> int:
+    """Grid line index of a coordinate; geometry must lie on the grid."""
+    n = (value_m - origin_m) / RESOLUTION_M
+    if abs(n - round(n)) > 1e-6:
+        raise ValueError(f"{value_m} m is not on the {RESOLUTION_M} m grid")
+    return int(round(n))
+
+
+def _fill(mask: NDArray[np.bool_], rects: Iterable[Rect], ox: float, oy: float) -> None:
+    for x0, y0, x1, y1 in rects:
+        mask[_cells(y0, oy):_cells(y1, oy), _cells(x0, ox):_cells(x1, ox)] = True
+
+
+def _dilate(mask: NDArray[np.bool_], radius: int) -> NDArray[np.bool_]:
+    """Cells within `radius` cells of a True cell (square neighbourhood)."""
+    out = mask.copy()
+    for shift in range(1, radius + 1):
+        out[shift:] |= mask[:-shift]
+        out[:-shift] |= mask[shift:]
+    rows = out.copy()
+    for shift in range(1, radius + 1):
+        out[:, shift:] |= rows[:, :-shift]
+        out[:, :-shift] |= rows[:, shift:]
+    return out
+
+
+def rasterise(layout: Layout) -> OccupancyMap:
+    """Grid of a layout: walls around the free space, obstacles inside, unknown outside."""
+    wall = round(WALL_THICKNESS_M / RESOLUTION_M)
+    pad = WALL_THICKNESS_M + UNKNOWN_MARGIN_M
+    x_min = min(r[0] for r in layout.free) - pad
+    y_min = min(r[1] for r in layout.free) - pad
+    x_max = max(r[2] for r in layout.free) + pad
+    y_max = max(r[3] for r in layout.free) + pad
+    # Rounded so the YAML shows the intended numbers, not float noise from the sums above.
+    ox, oy = round(x_min, 6), round(y_min, 6)
+    shape = (_cells(y_max, oy), _cells(x_max, ox))
+    inside = np.zeros(shape, dtype=bool)
+    _fill(inside, layout.free, ox, oy)
+    obstacles = np.zeros(shape, dtype=bool)
+    _fill(obstacles, layout.obstacles, ox, oy)
+    walls = _dilate(inside, wall) & ~inside
+    occupied = walls | (obstacles & inside)
+    unknown = ~inside & ~occupied
+    return OccupancyMap(occupied=occupied, unknown=unknown, resolution_m=RESOLUTION_M,
+                        origin=Pose2D(ox, oy, 0.0))
+
+
+def open_hall() -> Layout:
+    h = HALL_HALF_SIDE_M
+    return Layout(free=((-h, -h, h, h),))
+
+
+def straight_wall() -> Layout:
+    h = STRAIGHT_HALL_HALF_SIDE_M
+    wall = (WALL_FACE_X_M, -WALL_HALF_LENGTH_M, WALL_FACE_X_M + WALL_THICKNESS_M,
+            WALL_HALF_LENGTH_M)
+    return Layout(free=((-h, -h, h, h),), obstacles=(wall,))
+
+
+def t_junction() -> Layout:
+    half = CORRIDOR_WIDTH_M / 2
+    stem = (STEM_START_X_M, STEM_CENTRE_Y_M - half, JUNCTION_X_M, STEM_CENTRE_Y_M + half)
+    cross = (JUNCTION_X_M, STEM_CENTRE_Y_M - BRANCH_END_Y_M, JUNCTION_X_M + CORRIDOR_WIDTH_M,
+             STEM_CENTRE_Y_M + BRANCH_END_Y_M)
+    return Layout(free=(stem, cross))
+
+
+def crossroads() -> Layout:
+    half, arm = CROSS_CORRIDOR_WIDTH_M / 2, CROSS_ARM_LENGTH_M
+    return Layout(free=((-arm, -half, arm, half), (-half, -arm, half, arm)))
+
+
+def doorway() -> Layout:
+    half_room = ROOM_SIZE_M / 2
+    room_a = (DOOR_WALL_X_M - ROOM_SIZE_M, -half_room, DOOR_WALL_X_M, half_room)
+    room_b_x0 = DOOR_WALL_X_M + WALL_THICKNESS_M
+    room_b = (room_b_x0, -half_room, room_b_x0 + ROOM_SIZE_M, half_room)
+    divider = (DOOR_WALL_X_M, -half_room, room_b_x0, half_room)
+    jamb_low = DOOR_CENTRE_Y_M - DOOR_WIDTH_M / 2
+    jamb_high = DOOR_CENTRE_Y_M + DOOR_WIDTH_M / 2
+    wall_below = (DOOR_WALL_X_M, -half_room, room_b_x0, jamb_low)
+    wall_above = (DOOR_WALL_X_M, jamb_high, room_b_x0, half_room)
+    # The divider's footprint counts as inside so the outer walls enclose both rooms at once.
+    return Layout(free=(room_a, divider, room_b), obstacles=(wall_below, wall_above))
+
+
+def lab() -> Layout:
+    ex = EXPERIMENTS_SPACE
+    lo = LAB_OPENING_CENTRE_Y_M - LAB_OPENING_M / 2
+    hi = LAB_OPENING_CENTRE_Y_M + LAB_OPENING_M / 2
+    opening = (LAB_DIVIDER_X_M, lo, LAB_DIVIDER_X_M + WALL_THICKNESS_M, hi)
+    if not (ex[2] == LAB_DIVIDER_X_M and TEST_DRIVE_SPACE[0] == opening[2]
+            and ex[1] <= lo and hi <= ex[3]):
+        raise ValueError("lab: the opening must join the Experiments and Test-Drive Spaces")
+    return Layout(free=(ex, opening, TEST_DRIVE_SPACE), obstacles=LAB_DESKS + LAB_PILLARS)
+
+
+MAPS: dict[str, Callable[[], Layout]] = {
+    "open_hall": open_hall,
+    "straight_wall": straight_wall,
+    "t_junction": t_junction,
+    "crossroads": crossroads,
+    "doorway": doorway,
+    "lab": lab,
+}
+
+
+def build_all(out_dir: Path) -> list[Path]:
+    """Write every map as YAML + PGM into out_dir; returns the YAML paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, layout in MAPS.items():
+        occ_map = rasterise(layout())
+        path = out_dir / f"{name}.yaml"
+        save_map(occ_map, path, comment=(
+            f"{name}: generated by `python -m walker.worlds.build_maps`; edit that script, "
+            "not this file.\nSee README.md in this folder for the frame and suggested poses."
+        ))
+        written.append(path)
+    return written
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Regenerate the maps shipped with walker.")
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent,
+                        help="output folder (default: the walker.worlds package folder)")
+    args = parser.parse_args(argv)
+    for path in build_all(args.out):
+        m = load_map(path)
+        h, w = m.shape
+        print(f"{path}: {w}x{h} cells, {m.width_m:g} m x {m.height_m:g} m, "
+              f"origin ({m.origin.x_m:g}, {m.origin.y_m:g})")
+
+
+if __name__ == "__main__":
+    main()
+
