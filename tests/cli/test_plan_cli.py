@@ -1,0 +1,105 @@
+"""`walker plan` and `walker config show` through the CLI (CONTRACTS.md)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from walker.cli.app import app
+
+runner = CliRunner()
+
+EXPECTED = [
+    ("open_hall", "0,0,0", "normal"),
+    ("open_hall", "9.2,0,0", "idle"),
+    ("straight_wall", "0.8,0,45deg", "assistive"),
+    ("straight_wall", "1.2,0,0", "idle"),
+    ("t_junction", "0.5,0,0", "observing"),
+    ("t_junction", "-4,0,0", "normal"),
+    ("crossroads", "-5.5,0,0", "normal"),
+    ("crossroads", "-2.5,0,0", "observing"),
+    ("doorway", "-1.0,0,0", "normal"),
+    ("doorway", "-1.0,2.0,0", "assistive"),
+    ("lab", "3,2.5,0", "normal"),
+    ("lab", "12,2.5,0", "normal"),
+]
+
+
+def plan_json(*args):
+    result = runner.invoke(app, ["plan", *args, "--json"])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout)
+
+
+@pytest.mark.parametrize("map_name, pose, state", EXPECTED)
+def test_plan_json_contract_on_every_shipped_map(map_name, pose, state):
+    d = plan_json("--map", map_name, "--pose", pose, "--u-d", "0.4", "--omega-d", "0.1")
+    assert set(d) >= {"state", "levels", "selected", "command", "damping"}
+    assert d["state"] == state
+    assert [lv["radius_m"] for lv in d["levels"]] == [2.0, 4.0]
+    for lv in d["levels"]:
+        assert set(lv) >= {"radius_m", "n_paths", "n_free", "clusters"}
+        assert 0 <= lv["n_free"] <= lv["n_paths"]
+        for c in lv["clusters"]:
+            assert set(c) >= {"phi_rad", "span_m", "kappa", "kappa_min", "kappa_max"}
+    assert set(d["command"]) == {"u_cmd", "omega_cmd"}
+    assert d["command"]["u_cmd"] == pytest.approx(0.4)
+    damping = {"normal": 26.33, "assistive": 26.33, "observing": 56.33, "idle": 1033.33}
+    assert d["damping"]["linear_ns_per_m"] == damping[d["state"]]
+    if d["state"] == "idle":
+        assert d["selected"] is None
+        assert d["command"]["omega_cmd"] == pytest.approx(0.06)
+    else:
+        assert set(d["selected"]) >= {"level_radius_m", "phi_rad", "span_m", "kappa"}
+
+
+def test_plan_table_and_plot(tmp_path):
+    fig = tmp_path / "plan.png"
+    result = runner.invoke(app, ["plan", "--map", "t_junction", "--pose", "0.5,0,0",
+                                 "--plot", str(fig)])
+    assert result.exit_code == 0, result.output
+    assert "observing" in result.stdout and "clusters per level" in result.stdout
+    assert fig.stat().st_size > 10_000 and fig.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_plan_accepts_a_map_path(tmp_path):
+    from walker.maps import shipped_map
+
+    d = plan_json("--map", str(shipped_map("open_hall")), "--pose", "0,0,0")
+    assert d["state"] == "normal"
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--map", "t_junction", "--pose", "1,2"], "--pose: expected X,Y,YAW"),
+    (["--map", "t_junction", "--pose", "a,b,c"], "--pose: expected numbers"),
+    (["--map", "nowhere", "--pose", "0,0,0"], "unknown map 'nowhere'"),
+    (["--map", "/tmp/definitely/missing.yaml", "--pose", "0,0,0"], "missing.yaml"),
+    (["--map", "t_junction", "--pose", "0,0,0", "--u-d", "nan"], "--u-d must be finite"),
+])
+def test_plan_bad_input_is_one_line_exit_2(args, needle):
+    result = runner.invoke(app, ["plan", *args])
+    assert result.exit_code == 2
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], result.stderr
+    assert "Traceback" not in result.output
+
+
+def test_plan_bad_config_is_one_line_exit_2(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("bundle:\n  radi_m: [2]\n")
+    result = runner.invoke(app, ["plan", "--map", "open_hall", "--pose", "0,0,0", "-c", str(cfg)])
+    assert result.exit_code == 2
+    assert "did you mean 'radii_m'" in result.stderr
+
+
+def test_config_show_table_and_yaml():
+    result = runner.invoke(app, ["config", "show"])
+    assert result.exit_code == 0 and "1033.33" in result.stdout
+    result = runner.invoke(app, ["config", "show", "--yaml"])
+    import yaml
+
+    data = yaml.safe_load(result.stdout)
+    assert data["damping"]["observing_ns_per_m"] == 56.33
+    assert data["bundle"]["radii_m"] == [2.0, 4.0]
