@@ -22,8 +22,9 @@ EXPECTED = [
     ("crossroads", "-2.5,0,0", "observing"),
     ("doorway", "-1.0,0,0", "normal"),
     ("doorway", "-1.0,2.0,0", "assistive"),
-    ("lab", "3,2.5,0", "normal"),
-    ("lab", "12,2.5,0", "normal"),
+    # omega_d = 0.1 gives phi_h = 0.12, which makes the near cluster at +0.22 rad the closer
+    # one in the lab: assistive. Straight intention picks the far, straight opening: normal.
+    ("lab", "3,2.5,0", "assistive"),
 ]
 
 
@@ -103,3 +104,8 @@ def test_config_show_table_and_yaml():
     data = yaml.safe_load(result.stdout)
     assert data["damping"]["observing_ns_per_m"] == 56.33
     assert data["bundle"]["radii_m"] == [2.0, 4.0]
+
+
+@pytest.mark.parametrize("pose", ["3,2.5,0", "12,2.5,0"])
+def test_lab_straight_intention_is_normal(pose):
+    assert plan_json("--map", "lab", "--pose", pose, "--u-d", "0.4")["state"] == "normal"
