@@ -17,9 +17,11 @@ from walker.errors import HardwareError, SimulationError, WalkerError
 def error_exit(exc: WalkerError) -> int:
     """Print a WalkerError as one line on stderr and return its exit code."""
     from rich.console import Console
+    from rich.markup import escape
 
+    # Messages carry file names and hints like walker[plot]: never read them as markup.
     Console(stderr=True, highlight=False, soft_wrap=True).print(
-        f"[bold red]error:[/] {exc}", markup=True
+        f"[bold red]error:[/] {escape(str(exc))}", markup=True
     )
     return 3 if isinstance(exc, (HardwareError, SimulationError)) else 2
 
