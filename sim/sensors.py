@@ -1,0 +1,418 @@
+"""Simulated sensors of the rollator: handle F/T, wheel odometry, planar lidar (SPEC 2, 10-11).
+
+Each sensor reads the PyBullet state of one robot and returns the message the real device would
+send (`walker.messages`), with its own noise drawn from a `numpy.random.Generator`; without a
+generator the readings are exact. Rates are the caller's business (`SensorConfig` holds the
+nominal ones and `walker.sim.engine.RateTimer` schedules them).
+
+Handle F/T (Bota SensONE-like), sign conventions. Each sensor sits at the joint between the
+chassis and a grip and measures the wrench the grip side exerts on the chassis side, expressed in
+the sensor frame about the sensor origin. The sensor is mounted with
+
+    sensor +Z = robot +x (forward, along the grip axis)
+    sensor +Y = robot -z (down)
+    sensor +X = robot -y (to the right)
+
+so a user pushing the handle forward reads +Z (SPEC 2: push axis fz, sign +1), and a hand resting
+on or pressing down on the grip reads +Y (grip axis fy). An inward (towards the robot's centre)
+squeeze reads +X on the left and -X on the right handle. At rest the grip's own weight
+(0.4 kg -> 3.92 N) reads +Y, and its lever arm behind the sensor a torque about X: a real static
+bias that the controller's tare removes. Accelerating the robot adds the grip's inertial load
+(-m a), as on the real sensor.
+
+Source of the F/T wrench: PyBullet's joint reaction (`enableJointForceTorqueSensor`) is exact at
+rest but, in PyBullet 3.2.7, carries an error that grows with the square of the speed while the
+wheels spin (about +0.7 N push and -1.0 N grip at a steady 1 m/s), a known weakness of
+Bullet's Featherstone joint feedback. The default source (`FtSource` "newton_euler") therefore
+evaluates the same joint wrench by Newton-Euler on the grip: applied hand force + wall contacts
+on the grip + weight - m a, with the acceleration of the grip's centre over the latest physics
+step (velocities recorded before each step, `before_step`). The two agree to a few
+hundredths of a newton at rest, in quasi-static pushing and with a wall pressing on the grips
+(tests check it); `ft_source="reaction"` keeps the raw joint reaction.
+The grip's rotational inertia (I alpha + w x I w, below 1e-3 N·m here) is left out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import pybullet as p
+from numpy.typing import NDArray
+
+from walker.config import LidarConfig
+from walker.errors import ConfigError
+from walker.messages import LaserScan, Odometry, Pose2D, Wrench
+from walker.sim.world import RAY_MASK_WALLS
+
+Vec3 = tuple[float, float, float]
+FtSource = Literal["newton_euler", "reaction"]
+Side = Literal["left", "right"]
+
+SENSOR_FROM_HANDLE: NDArray[np.float64] = np.array(
+    [[0.0, -1.0, 0.0],
+     [0.0, 0.0, -1.0],
+     [1.0, 0.0, 0.0]]
+)
+"""Rotation from the handle link frame (parallel to the robot frame) to the F/T sensor frame:
+rows are the sensor's X, Y, Z axes expressed in the robot frame (module docstring). A signed
+permutation, which `HandleForceTorque` applies as index picks."""
+
+# (robot axis, sign) for each sensor axis: sensor_k = sign * robot[axis].
+_SENSOR_AXES: tuple[tuple[int, float], ...] = tuple(
+    (int(np.argmax(np.abs(row))), float(row[np.argmax(np.abs(row))])) for row in SENSOR_FROM_HANDLE
+)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Rates, noise and options of the simulated sensors (SPEC 11 hardware).
+
+    Attributes:
+        ft_rate_hz: F/T sample rate (SensONE at 100 Hz).
+        ft_force_noise_std_n: white noise per force axis, N.
+        ft_torque_noise_std_nm: white noise per torque axis, N·m.
+        ft_source: how the joint wrench is evaluated (module docstring).
+        odometry_rate_hz: encoder odometry rate (100 Hz on the i-Walk).
+        odometry_speed_noise_std_mps: white noise on the reported forward speed, m/s.
+        odometry_yaw_rate_noise_std_radps: white noise on the reported yaw rate, rad/s.
+        lidar: beam geometry, range limits, noise and rate of the lidar (UST-20LX).
+        lidar_threads: threads for PyBullet's batched ray test (0 lets Bullet decide). One
+            1081-beam scan of a shipped map takes about 1 ms with 1, 2 or Bullet's choice of
+            threads on a two-core machine (`benchmarks/bench_sim_engine.py`): the per-call
+            overhead dominates, so the default stays single-threaded and leaves the other core
+            to the controller.
+    """
+
+    ft_rate_hz: float = 100.0
+    ft_force_noise_std_n: float = 0.1
+    ft_torque_noise_std_nm: float = 0.005
+    ft_source: FtSource = "newton_euler"
+    odometry_rate_hz: float = 100.0
+    odometry_speed_noise_std_mps: float = 0.002
+    odometry_yaw_rate_noise_std_radps: float = 0.005
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    lidar_threads: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("ft_rate_hz", "odometry_rate_hz"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"sensors.{name} must be > 0, got {v!r}")
+        for name in ("ft_force_noise_std_n", "ft_torque_noise_std_nm",
+                     "odometry_speed_noise_std_mps", "odometry_yaw_rate_noise_std_radps"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"sensors.{name} must be >= 0, got {v!r}")
+        if self.ft_source not in ("newton_euler", "reaction"):
+            raise ConfigError(
+                f"sensors.ft_source must be 'newton_euler' or 'reaction', got {self.ft_source!r}"
+            )
+        if not (isinstance(self.lidar_threads, int) and self.lidar_threads >= 0):
+            raise ConfigError(f"sensors.lidar_threads must be an integer >= 0, got "
+                              f"{self.lidar_threads!r}")
+
+
+def _rotation(quaternion: tuple[float, float, float, float]) -> NDArray[np.float64]:
+    return np.array(p.getMatrixFromQuaternion(quaternion), dtype=np.float64).reshape(3, 3)
+
+
+def yaw_of(quaternion: tuple[float, float, float, float]) -> float:
+    """Heading (rad, about world z) of an (x, y, z, w) quaternion."""
+    x, y, z, w = quaternion
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class HandleForceTorque:
+    """The two handle F/T sensors of one robot.
+
+    Args:
+        client_id: PyBullet client.
+        body_id: the robot.
+        joints: (left, right) fixed handle joint indices (= handle link indices).
+        grip_offset_m: grip centre (where forces are applied) relative to the sensor origin, in
+            the handle frame, m.
+        handle_mass_kg: mass of each grip.
+        gravity_mps2: gravity magnitude (along world -z).
+        config: noise and source settings.
+        rng: noise source; None for exact readings.
+    """
+
+    def __init__(self, client_id: int, body_id: int, joints: tuple[int, int],
+                 grip_offset_m: Vec3, handle_mass_kg: float, gravity_mps2: float,
+                 config: SensorConfig, rng: np.random.Generator | None) -> None:
+        self._cid = client_id
+        self._body = body_id
+        self._joints = joints
+        self._offset: Vec3 = tuple(float(v) for v in grip_offset_m)  # type: ignore[assignment]
+        self._mass = float(handle_mass_kg)
+        self._gravity = float(gravity_mps2)
+        self.config = config
+        self._rng = rng
+        self._noise_std = np.array([config.ft_force_noise_std_n] * 3
+                                   + [config.ft_torque_noise_std_nm] * 3)
+        zero: Vec3 = (0.0, 0.0, 0.0)
+        self._applied: list[Vec3] = [zero, zero]
+        self._sensor_offset: dict[str, tuple[Vec3, Vec3]] = {"left": (zero, zero),
+                                                             "right": (zero, zero)}
+        # Grip COM velocities (world) just before the latest physics step, and that step's dt.
+        self._prev_vel: tuple[Vec3, Vec3] | None = None
+        self._step_dt = 0.0
+        for j in joints:
+            p.enableJointForceTorqueSensor(body_id, j, 1, physicsClientId=client_id)
+
+    def set_applied_forces(self, left_n: Vec3, right_n: Vec3) -> None:
+        """Tell the sensors the hand forces applied at the grip centres (grip axes = robot
+        axes, N)."""
+        self._applied = [_as_vec3(left_n), _as_vec3(right_n)]
+
+    def set_offset(self, side: Side, force_n: Vec3 = (0.0, 0.0, 0.0),
+                   torque_nm: Vec3 = (0.0, 0.0, 0.0)) -> None:
+        """Add a constant offset to one sensor's readings (sensor frame), e.g. a grip bias.
+
+        SPEC 2: gripping shifts a sensor's bias by a different amount each time; a scenario draws
+        one per grip and sets it here. Zeros remove it.
+        """
+        if side not in ("left", "right"):
+            raise ConfigError(f"handle side must be 'left' or 'right', got {side!r}")
+        self._sensor_offset[side] = (_as_vec3(force_n), _as_vec3(torque_nm))
+
+    @property
+    def needs_step_hook(self) -> bool:
+        """Whether `before_step` must run before every physics step (Newton-Euler source)."""
+        return self.config.ft_source == "newton_euler"
+
+    def before_step(self, dt: float) -> None:
+        """Record the grip velocities before a physics step (for the grip acceleration)."""
+        states = p.getLinkStates(self._body, self._joints, computeLinkVelocity=1,
+                                 physicsClientId=self._cid)
+        self._prev_vel = (states[0][6], states[1][6])
+        self._step_dt = dt
+
+    def reset(self) -> None:
+        """Forget the recorded velocities (after a teleport)."""
+        self._prev_vel = None
+
+    def read(self, stamp_s: float) -> tuple[Wrench, Wrench]:
+        """Sample both sensors.
+
+        Args:
+            stamp_s: simulated time of the sample, s.
+
+        Returns:
+            (left, right) wrenches in each sensor's frame (module docstring), N and N·m.
+        """
+        out = []
+        for i, side in enumerate(("left", "right")):
+            if self.config.ft_source == "reaction":
+                force, torque = self._from_reaction(self._joints[i])
+            else:
+                force, torque = self._from_newton_euler(i)
+            f_off, t_off = self._sensor_offset[side]
+            values = ([sign * force[axis] + f_off[k]
+                       for k, (axis, sign) in enumerate(_SENSOR_AXES)]
+                      + [sign * torque[axis] + t_off[k]
+                         for k, (axis, sign) in enumerate(_SENSOR_AXES)])
+            if self._rng is not None:
+                values = (np.asarray(values) + self._rng.normal(0.0, 1.0, 6)
+                          * self._noise_std).tolist()
+            out.append(Wrench(stamp_s, (values[0], values[1], values[2]),
+                              (values[3], values[4], values[5])))
+        return out[0], out[1]
+
+    def _from_reaction(self, joint: int) -> tuple[Vec3, Vec3]:
+        # PyBullet reports the wrench the chassis exerts on the grip, in the grip's link frame,
+        # about the grip's centre of mass; the sensor measures the opposite, about its origin.
+        r = p.getJointState(self._body, joint, physicsClientId=self._cid)[2]
+        force = (-r[0], -r[1], -r[2])
+        arm = _cross(self._offset, force)
+        return force, (arm[0] - r[3], arm[1] - r[4], arm[2] - r[5])
+
+    def _from_newton_euler(self, i: int) -> tuple[Vec3, Vec3]:
+        joint = self._joints[i]
+        state = p.getLinkState(self._body, joint, computeLinkVelocity=1,
+                               physicsClientId=self._cid)
+        rot = p.getMatrixFromQuaternion(state[5])  # grip frame -> world, row-major
+        ax = ay = az = 0.0
+        if self._prev_vel is not None and self._step_dt > 0:
+            # Acceleration over the latest physics step: what the grip's inertia felt.
+            v, v0 = state[6], self._prev_vel[i]
+            ax, ay, az = ((v[0] - v0[0]) / self._step_dt, (v[1] - v0[1]) / self._step_dt,
+                          (v[2] - v0[2]) / self._step_dt)
+        # Load the grip passes to the chassis: hand force + weight - m a, all at the grip
+        # centre, plus any wall contacts on the grip; in grip axes (R^T of the world vector).
+        m = self._mass
+        body = _rot_t(rot, (-m * ax, -m * ay, -m * (self._gravity + az)))
+        hand = self._applied[i]
+        force = (hand[0] + body[0], hand[1] + body[1], hand[2] + body[2])
+        torque = _cross(self._offset, force)
+        contacts = p.getContactPoints(bodyA=self._body, linkIndexA=joint,
+                                      physicsClientId=self._cid)
+        sensor = state[4]
+        for c in contacts:
+            # contactNormalOnB points from B to A: the normal force on the grip is along it.
+            n, d1, d2 = c[7], c[11], c[13]
+            f_w = tuple(c[9] * n[k] + c[10] * d1[k] + c[12] * d2[k] for k in range(3))
+            f_c = _rot_t(rot, f_w)  # type: ignore[arg-type]
+            arm = _rot_t(rot, (c[5][0] - sensor[0], c[5][1] - sensor[1], c[5][2] - sensor[2]))
+            t_c = _cross(arm, f_c)
+            force = (force[0] + f_c[0], force[1] + f_c[1], force[2] + f_c[2])
+            torque = (torque[0] + t_c[0], torque[1] + t_c[1], torque[2] + t_c[2])
+        return force, torque
+
+
+def _as_vec3(v: Vec3 | NDArray[np.float64]) -> Vec3:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _cross(a: Vec3, b: Vec3) -> Vec3:
+    # Plain floats: numpy's per-call overhead dominates for 3-vectors at 100 Hz.
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _rot_t(rot: tuple[float, ...], v: Vec3) -> Vec3:
+    """R^T v for a row-major 3x3 rotation R (world <- link): a world vector in link axes."""
+    return (rot[0] * v[0] + rot[3] * v[1] + rot[6] * v[2],
+            rot[1] * v[0] + rot[4] * v[1] + rot[7] * v[2],
+            rot[2] * v[0] + rot[5] * v[1] + rot[8] * v[2])
+
+
+class WheelOdometry:
+    """Encoder odometry from the two driven wheels (100 Hz on the i-Walk).
+
+    Speeds come from the wheel joint velocities (what the drives report), the pose from the
+    change of the wheel angles since the previous sample, integrated along an arc. A wheel that
+    slips turns without moving the robot, so the odometry drifts from the ground truth exactly as
+    the real one does.
+
+    Args:
+        client_id: PyBullet client.
+        body_id: the robot.
+        joints: (left, right) driven wheel joint indices.
+        wheel_radius_m: r.
+        track_m: T, the distance between the wheels.
+        config: noise settings.
+        rng: noise source for the speeds; None for exact readings.
+    """
+
+    def __init__(self, client_id: int, body_id: int, joints: tuple[int, int],
+                 wheel_radius_m: float, track_m: float, config: SensorConfig,
+                 rng: np.random.Generator | None) -> None:
+        self._cid = client_id
+        self._body = body_id
+        self._joints = list(joints)
+        self._r = float(wheel_radius_m)
+        self._track = float(track_m)
+        self.config = config
+        self._rng = rng
+        self._angles = (0.0, 0.0)
+        self._pose = (0.0, 0.0, 0.0)
+
+    def reset(self, pose: Pose2D) -> None:
+        """Start integrating from `pose` (the odometry frame is the map frame at that instant)."""
+        states = p.getJointStates(self._body, self._joints, physicsClientId=self._cid)
+        self._angles = (states[0][0], states[1][0])
+        self._pose = (pose.x_m, pose.y_m, pose.yaw_rad)
+
+    def read(self, stamp_s: float) -> Odometry:
+        """Sample the encoders.
+
+        Args:
+            stamp_s: simulated time of the sample, s.
+
+        Returns:
+            Odometry: v (m/s, forward) and omega (rad/s, left positive) from the wheel speeds,
+            and the integrated pose in the odometry frame.
+        """
+        (al, wl, _, _), (ar, wr, _, _) = p.getJointStates(self._body, self._joints,
+                                                          physicsClientId=self._cid)
+        r, track = self._r, self._track
+        ds_l = r * (al - self._angles[0])
+        ds_r = r * (ar - self._angles[1])
+        self._angles = (al, ar)
+        ds = 0.5 * (ds_l + ds_r)
+        dyaw = (ds_r - ds_l) / track
+        x, y, yaw = self._pose
+        # Exact for a constant-curvature arc between samples: chord along the mean heading.
+        chord = ds if abs(dyaw) < 1e-9 else 2.0 * ds / dyaw * math.sin(0.5 * dyaw)
+        x += chord * math.cos(yaw + 0.5 * dyaw)
+        y += chord * math.sin(yaw + 0.5 * dyaw)
+        yaw = math.remainder(yaw + dyaw, 2.0 * math.pi)
+        self._pose = (x, y, yaw)
+        v = 0.5 * r * (wl + wr)
+        omega = r * (wr - wl) / track
+        if self._rng is not None:
+            v += float(self._rng.normal(0.0, self.config.odometry_speed_noise_std_mps))
+            omega += float(self._rng.normal(0.0, self.config.odometry_yaw_rate_noise_std_radps))
+        return Odometry(stamp_s, v, omega, x, y, yaw)
+
+
+class PlanarLidar:
+    """A planar scanning lidar on one link, by PyBullet's batched ray test (UST-20LX).
+
+    Beams start at the lidar link origin and follow its orientation (a pitching robot tilts the
+    scan plane); they hit walls only (`RAY_MASK_WALLS`). Conventions match
+    `walker.raycast.cast_scan`: `inf` for no return within range_max, NaN below range_min, one
+    noise draw per beam, valid returns clipped to [range_min, range_max].
+
+    Args:
+        client_id: PyBullet client.
+        body_id: the robot.
+        link: lidar link index.
+        config: beam geometry and noise.
+        threads: `numThreads` for `rayTestBatch`.
+        rng: noise source; None for exact ranges.
+    """
+
+    def __init__(self, client_id: int, body_id: int, link: int, config: LidarConfig,
+                 threads: int, rng: np.random.Generator | None) -> None:
+        self._cid = client_id
+        self._body = body_id
+        self._link = link
+        self.config = config
+        self._threads = threads
+        self._rng = rng
+        angles = config.angle_min_rad + config.angle_increment_rad * np.arange(config.n_beams)
+        # Beam end points in the lidar frame at range_max; rotated into the world per scan.
+        self._ends_local = config.range_max_m * np.stack(
+            [np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
+        self._from = np.empty((config.n_beams, 3))
+
+    def pose(self) -> Pose2D:
+        """Lidar frame in the map frame (position of the scan origin, heading)."""
+        state = p.getLinkState(self._body, self._link, physicsClientId=self._cid)
+        pos = state[4]
+        return Pose2D(pos[0], pos[1], yaw_of(state[5]))
+
+    def read(self, stamp_s: float) -> LaserScan:
+        """Take one scan.
+
+        Args:
+            stamp_s: simulated time of the scan, s.
+
+        Returns:
+            `LaserScan` with the `LidarConfig` geometry, ranges in metres.
+        """
+        cfg = self.config
+        state = p.getLinkState(self._body, self._link, physicsClientId=self._cid)
+        origin = np.asarray(state[4], dtype=np.float64)
+        rot = _rotation(state[5])
+        self._from[:] = origin
+        to = origin + self._ends_local @ rot.T
+        hits = p.rayTestBatch(self._from, to, numThreads=self._threads,
+                              collisionFilterMask=RAY_MASK_WALLS, physicsClientId=self._cid)
+        n = cfg.n_beams
+        fraction = np.fromiter((h[2] for h in hits), dtype=np.float64, count=n)
+        hit = np.fromiter((h[0] >= 0 for h in hits), dtype=bool, count=n)
+        ranges = np.where(hit, fraction * cfg.range_max_m, np.inf)
+        ranges[ranges < cfg.range_min_m] = np.nan
+        if self._rng is not None:
+            noise = self._rng.normal(0.0, cfg.noise_std_m, n)
+            valid = np.isfinite(ranges)
+            ranges[valid] = np.clip(ranges[valid] + noise[valid], cfg.range_min_m,
+                                    cfg.range_max_m)
+        return LaserScan(stamp_s=stamp_s, angle_min=cfg.angle_min_rad,
+                         angle_increment=cfg.angle_increment_rad, range_min=cfg.range_min_m,
+                         range_max=cfg.range_max_m, ranges=ranges)
