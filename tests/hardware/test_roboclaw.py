@@ -1,0 +1,133 @@
+"""RoboClaw packet serial against its pty emulator (walker.hardware.roboclaw; SPEC 11)."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+import tty
+
+import pytest
+
+pytest.importorskip("serial", reason="pyserial is not installed (walker[hardware])")
+
+from emulators.roboclaw import RoboClawEmulator, crc16_xmodem  # noqa: E402
+
+from walker.errors import HardwareError  # noqa: E402
+from walker.hardware.interfaces import WheelDrive  # noqa: E402
+from walker.hardware.roboclaw import (  # noqa: E402
+    RoboClawDrive,
+    RoboClawSettings,
+    crc16_ccitt,
+    describe_status,
+    encode_packet,
+)
+
+pytestmark = pytest.mark.timeout(20)
+
+CPR = 2000
+
+
+def test_crc_and_packet_by_hand():
+    assert crc16_ccitt(b"123456789") == 0x31C3 == crc16_xmodem(b"123456789")
+    packet = encode_packet(0x80, 37, bytes.fromhex("000003e8fffffc18"))  # +1000, -1000 qpps
+    assert packet[:10] == bytes.fromhex("8025000003e8fffffc18")
+    assert packet[10:] == crc16_ccitt(packet[:10]).to_bytes(2, "big")
+    assert describe_status(0) is None
+    assert describe_status(0x0041 | 0x00010000) == "emergency stop, M1 driver fault"
+
+
+@pytest.fixture
+def emulator():
+    emu = RoboClawEmulator(start_counts=(2**32 - 500, 0), max_lifetime_s=15).start()
+    yield emu
+    emu.stop()
+
+
+@pytest.fixture
+def drive(emulator):
+    d = RoboClawDrive(emulator.port, RoboClawSettings(counts_per_rev=CPR, left_channel="M2",
+                                                      right_direction=-1))
+    d.open()
+    yield d
+    d.close()
+
+
+def test_speeds_and_encoders(drive, emulator):
+    assert isinstance(drive, WheelDrive)
+    with pytest.raises(HardwareError, match="before enable"):
+        drive.command_wheels(1.0, 1.0)
+    drive.enable()
+    start = drive.read_encoders()
+    assert start.right_rad == pytest.approx(500 * 2 * math.pi / CPR)  # M1, mirrored, -500
+    drive.command_wheels(math.pi, math.pi / 2)  # left 0.5 rev/s on M2, right 0.25 rev/s on M1
+    assert emulator.speeds == [-CPR // 4, CPR // 2]
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 0.3:
+        drive.command_wheels(math.pi, math.pi / 2)
+        time.sleep(0.01)
+    drive.command_wheels(0.0, 0.0)
+    end = drive.read_encoders()
+    d_left, d_right = end.left_rad - start.left_rad, end.right_rad - start.right_rad
+    assert d_left == pytest.approx(2 * d_right, rel=0.05)  # M1's register wrapped on the way
+    assert math.pi * 0.25 < d_left < math.pi * (end.stamp_s - start.stamp_s) * 1.05
+    assert emulator.packets.count(37) >= 10 and 78 in emulator.packets
+    drive.disable()
+    assert emulator.speeds == [0, 0]
+
+
+def test_single_channel_speed(drive, emulator):
+    drive.enable()
+    drive.set_speed("M1", 123)
+    drive.set_speed("M2", -77)
+    assert emulator.speeds == [123, -77]
+
+
+def test_status_to_fault(drive, emulator):
+    assert drive.fault() is None
+    emulator.set_status(0x00100000)  # a warning only
+    assert drive.fault() is None
+    emulator.set_status(0x1000 | 0x0002)
+    assert "temperature error, M1 current error" in drive.fault()
+    assert drive.read_status() == 0x1002
+
+
+def test_corrupted_and_lost_answers_are_retried(drive, emulator):
+    emulator.corrupt_answers(1)
+    emulator.drop_answers(1)
+    reading = drive.read_encoders()
+    assert reading.right_rad == pytest.approx(500 * 2 * math.pi / CPR)
+    assert drive.crc_errors == 1 and drive.timeouts == 1
+    emulator.drop_answers(10)
+    with pytest.raises(HardwareError, match="no answer to command 78 after 3 tries"):
+        drive.read_encoders()
+    emulator.drop_answers(0)
+
+
+def test_watchdog_stops_motors_when_commands_stop(drive, emulator):
+    drive.set_watchdog(0.1)
+    assert emulator.timeout_s == pytest.approx(0.1)
+    drive.enable()
+    for _ in range(20):  # keep it fed for 200 ms: no trip
+        drive.command_wheels(2.0, 2.0)
+        time.sleep(0.01)
+    assert emulator.speeds != [0, 0] and emulator.watchdog_trips == 0
+    deadline = time.monotonic() + 1.0
+    while emulator.speeds != [0, 0] and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert emulator.speeds == [0, 0] and emulator.watchdog_trips == 1
+    drive.set_watchdog(0.0)
+    assert emulator.timeout_s == 0.0
+
+
+def test_silent_port():
+    master, slave = os.openpty()
+    try:
+        tty.setraw(slave)
+        d = RoboClawDrive(os.ttyname(slave), RoboClawSettings(counts_per_rev=CPR,
+                                                                reply_timeout_s=0.02))
+        with pytest.raises(HardwareError, match="no answer to command 90"):
+            d.open()
+    finally:
+        os.close(master)
+        os.close(slave)
