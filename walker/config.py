@@ -171,8 +171,14 @@ class VotingConfig:
     lead_ratio: float = 1.5
     timeout_s: float = 5.0
     track_tolerance_rad: float = 0.2
+    track_hold_cycles: int = 8
+    vote_single_cluster_groups: bool = False
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.track_hold_cycles, int) and self.track_hold_cycles >= 0):
+            raise ConfigError(
+                f"voting.track_hold_cycles must be an integer >= 0, got {self.track_hold_cycles!r}"
+            )
         if not (0 <= self.a_frac < self.b_frac <= 1):
             raise ConfigError(
                 f"voting needs 0 <= a_frac < b_frac <= 1, got {self.a_frac!r}, {self.b_frac!r}"

@@ -73,7 +73,20 @@ class VoteOutcome:
 
 
 class ClusterVoter:
-    """Voting memory of one Observing episode (SPEC 8)."""
+    """Voting memory of one Observing episode (SPEC 8).
+
+    Resolutions where SPEC 8 leaves room:
+
+    * Tracks outlive a short disappearance: a cluster that drops below W_span for a few scans
+      (a flickering opening at the edge of the lidar's view) keeps its votes for
+      `track_hold_cycles` planning cycles and takes them back when it reappears within the
+      angle tolerance. A held track is not selectable while unseen.
+    * Only a group with more than one cluster votes (`vote_single_cluster_groups` = False):
+      a single opening offers no choice, and letting it collect votes would let it win against
+      the level that does see the alternatives.
+    * The stop rule compares the leader with the runner-up over all groups (visible and held
+      tracks), so a group cannot decide by outvoting only itself.
+    """
 
     def __init__(self, config: VotingConfig, phi_max_rad: float) -> None:
         self._cfg = config
@@ -83,7 +96,7 @@ class ClusterVoter:
 
     def reset(self) -> None:
         """Forget all tracks and votes (leaving Observing)."""
-        self._tracks: dict[int, list[Cluster]] = {}
+        self._held: dict[int, list[tuple[Cluster, int]]] = {}
         self._next_id = 0
         self._start_s: float | None = None
         self._decided_id: int | None = None
@@ -98,18 +111,18 @@ class ClusterVoter:
         tol = self._cfg.track_tolerance_rad
         tracked: list[list[Cluster]] = []
         for level, group in enumerate(groups):
-            old = self._tracks.get(level, [])
+            old = self._held.get(level, [])
             # The robot turned by `turned_rad` since the last cycle: clusters appear rotated back.
             pairs = sorted(
-                ((abs(c.phi_rad - (t.phi_rad - turned_rad)), i, j)
-                 for i, c in enumerate(group) for j, t in enumerate(old)),
+                (abs(c.phi_rad - (t.phi_rad - turned_rad)), i, j)
+                for i, c in enumerate(group) for j, (t, _) in enumerate(old)
             )
             taken_new: dict[int, Cluster] = {}
             taken_old: set[int] = set()
             for dist, i, j in pairs:
                 if dist > tol or i in taken_new or j in taken_old:
                     continue
-                taken_new[i] = old[j]
+                taken_new[i] = old[j][0]
                 taken_old.add(j)
             out = []
             for i, c in enumerate(group):
@@ -119,6 +132,13 @@ class ClusterVoter:
                 else:
                     out.append(dataclasses.replace(c, track_id=self._next_id, votes=0.0))
                     self._next_id += 1
+            # Unseen tracks are kept (rotated with the robot) until they miss too many cycles.
+            kept = [
+                (dataclasses.replace(t, phi_rad=t.phi_rad - turned_rad), missed + 1)
+                for j, (t, missed) in enumerate(old)
+                if j not in taken_old and missed + 1 <= self._cfg.track_hold_cycles
+            ]
+            self._held[level] = kept
             tracked.append(out)
         return tracked
 
@@ -143,46 +163,47 @@ class ClusterVoter:
             self._start_s = now_s
         tracked = self._track(groups, turned_rad)
         if vote and self._decided_id is None:
+            min_clusters = 1 if self._cfg.vote_single_cluster_groups else 2
             for group in tracked:
-                if not group:
+                if len(group) < min_clusters:
                     continue
                 i = min(range(len(group)), key=lambda k: abs(group[k].phi_rad - phi_h))
                 c = group[i]
                 group[i] = dataclasses.replace(
                     c, votes=c.votes + vote_value(c.phi_rad, self._a, self._b)
                 )
-        self._tracks = dict(enumerate(tracked))
+        for level, group in enumerate(tracked):
+            self._held[level] = [(c, 0) for c in group] + self._held.get(level, [])
         if self._decided_id is None:
             self._decide(tracked, phi_h, now_s)
-        out_groups = tuple(tuple(g) for g in tracked)
         return VoteOutcome(
-            groups=out_groups,
+            groups=tuple(tuple(g) for g in tracked),
             selected=self._select(tracked, phi_h),
             decided=self._decided_id is not None,
             decision_time_s=self._decision_time,
         )
 
+    def _all_votes(self) -> list[tuple[int, float]]:
+        return [(c.track_id, c.votes) for tracks in self._held.values() for c, _ in tracks]
+
     @staticmethod
-    def _leaders(tracked: list[list[Cluster]]) -> list[tuple[Cluster, float]]:
-        """(leader, runner-up votes) of each level that has votes."""
-        out = []
-        for group in tracked:
-            ranked = sorted(group, key=lambda c: -c.votes)
-            if ranked and ranked[0].votes > 0:
-                out.append((ranked[0], ranked[1].votes if len(ranked) > 1 else 0.0))
-        return out
+    def _leaders(tracked: list[list[Cluster]]) -> list[Cluster]:
+        """The visible cluster with the most votes in each group that has votes."""
+        return [max(g, key=lambda c: c.votes) for g in tracked if g and max(c.votes for c in g) > 0]
 
     def _decide(self, tracked: list[list[Cluster]], phi_h: float, now_s: float) -> None:
         cfg = self._cfg
         leaders = self._leaders(tracked)
-        qualified = [
-            c for c, runner in leaders
-            if c.votes >= cfg.min_votes and c.votes >= cfg.lead_ratio * runner
-        ]
+        every = self._all_votes()
+        qualified = []
+        for c in leaders:
+            runner = max((v for tid, v in every if tid != c.track_id), default=0.0)
+            if c.votes >= cfg.min_votes and c.votes >= cfg.lead_ratio * runner:
+                qualified.append(c)
         winner = _closest(qualified, phi_h)
         assert self._start_s is not None
         if winner is None and now_s - self._start_s >= cfg.timeout_s:
-            winner = _closest([c for c, _ in leaders], phi_h) or self._provisional(tracked)
+            winner = _closest(leaders, phi_h) or self._provisional(tracked)
         if winner is not None:
             self._decided_id = winner.track_id
             self._decision_time = now_s - self._start_s
@@ -201,8 +222,8 @@ class ClusterVoter:
             return _closest(every, phi_h)
         leaders = self._leaders(tracked)
         if leaders:
-            best = max(c.votes for c, _ in leaders)
-            return _closest([c for c, _ in leaders if c.votes == best], phi_h)
+            best = max(c.votes for c in leaders)
+            return _closest([c for c in leaders if c.votes == best], phi_h)
         return self._provisional(tracked)
 
 

@@ -116,3 +116,38 @@ def test_reset_forgets():
     v.reset()
     out = v.update(groups(), 0.0, 1.0, vote=False)
     assert not out.decided and all(c.votes == 0 for g in out.groups for c in g)
+
+
+def test_single_cluster_group_does_not_vote():
+    v = ClusterVoter(VotingConfig(), PHI_MAX)
+    out = v.update(groups(), 0.6, 0.0)
+    near = out.groups[0][0]
+    assert near.votes == 0.0  # the near level sees one opening only: no choice, no vote
+    assert [c.votes for c in out.groups[1]] == [0.0, pytest.approx(vote_value(0.9, A, B))]
+
+
+def test_flickering_cluster_keeps_its_votes():
+    v = ClusterVoter(VotingConfig(track_hold_cycles=3, min_votes=100), PHI_MAX)
+    three = ((), (cl(-0.9), cl(0.0), cl(0.9)))
+    v.update(three, 0.6, 0.0)
+    v.update(three, 0.6, 0.025)
+    # The left opening drops out for two cycles, then comes back: it resumes with its votes.
+    gone = ((), (cl(-0.9), cl(0.0)))
+    v.update(gone, 0.0, 0.05, vote=False)
+    v.update(gone, 0.0, 0.075, vote=False)
+    out = v.update(three, 0.0, 0.1, vote=False)
+    left = [c for c in out.groups[1] if c.phi_rad == 0.9][0]
+    assert left.votes == pytest.approx(2 * vote_value(0.9, A, B))
+
+
+def test_lead_is_measured_against_every_group():
+    v = ClusterVoter(VotingConfig(min_votes=12, lead_ratio=1.5, timeout_s=100), PHI_MAX)
+    near = (cl(-0.9, 2.0), cl(0.5, 2.0))
+    # Four cycles voting near-right: 4 x 2.857 = 11.43 < min_votes 12.
+    for k in range(4):
+        assert not v.update((near, ()), -0.9, 0.025 * k).decided
+    # Then far-left gets 2.857 a cycle. After 5 cycles it has 14.3 >= 12, but not 1.5 x the
+    # near-right's 11.43 (= 17.14) in the other group: no decision; at 6 cycles (17.14) yes.
+    outs = [v.update((near, (cl(-0.2), cl(0.9))), 0.9, 0.1 + 0.025 * k) for k in range(7)]
+    assert not any(o.decided for o in outs[:5])
+    assert outs[6].decided and outs[6].selected.phi_rad == 0.9
