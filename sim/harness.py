@@ -1,0 +1,443 @@
+"""The physics-in-the-loop harness: a scenario, a simulated user, PyBullet, the core controller.
+
+The controller object is the core's, unchanged, and sees only simulated sensor readings
+(handle F/T, encoder odometry, lidar), never ground truth. Rates (SPEC 10-11): physics 240 Hz,
+controller and F/T 100 Hz, odometry 100 Hz, lidar 40 Hz, each on its own `RateTimer`. The user
+reads the true state (a person sees the world) and applies forces at the handles, so they pass
+through the F/T sensors into the body. Randomness comes from one seed: same seed, same trace.
+
+The run starts with a hands-off tare (`TARE_S`), as `walker run` does on the robot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from walker.config import WalkerConfig
+from walker.controller import Controller
+from walker.errors import ScenarioError, WalkerError
+from walker.maps import OccupancyMap, load_map
+from walker.messages import LaserScan, Odometry, Wrench
+from walker.plan_cycle import resolve_map
+from walker.record import STATES, ControllerRecord
+from walker.selection import branch_of
+from walker.sim.engine import EngineConfig, RateTimer, SimEngine
+from walker.sim.rollator import GroundTruth, SimRollator
+from walker.sim.rollator_params import RollatorParams
+from walker.sim.scenario import Scenario
+from walker.sim.user import HandForces, make_user
+from walker.sim.world import FrictionPatch, SimWorld
+
+TARE_S = 0.3
+CONTROL_HZ = 100.0
+CLEARANCE_HZ = 10.0
+SNAPSHOT_S = 1.0
+IDLE_SETTLE_S = 0.5
+DECISION_STRAIGHT_BAND_RAD = 0.3
+"""|phi| of the decided cluster below which the decision is called `straight`."""
+
+TRACE_FIELDS = (
+    "t", "x", "y", "yaw", "v_true", "omega_true", "v_odom", "omega_odom", "push_left",
+    "push_right", "force", "torque", "user_force", "user_torque", "u_d", "omega_d", "u_cmd",
+    "omega_cmd", "state", "damping", "n_near", "n_far", "hands_on", "decided",
+)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a run achieved, with the CONTRACTS.md `walker sim --json` keys."""
+
+    success: bool
+    failures: tuple[str, ...]
+    collisions: int
+    min_clearance_m: float
+    states_visited: tuple[str, ...]
+    time_in_state_s: dict[str, float]
+    decision: dict[str, Any] | None
+    exit: str | None
+    distance_m: float
+    net_yaw_rad: float
+    fault: str | None
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A finished run: the scenario, the trace, snapshots of the controller and the outcome.
+
+    Attributes:
+        trace: per control tick, arrays named by `TRACE_FIELDS` (state as an index in STATES).
+        snapshots: controller records kept every SNAPSHOT_S and at state changes, with the
+            true pose at that moment, for plots.
+    """
+
+    scenario: Scenario
+    seed: int
+    sim_time_s: float
+    wall_time_s: float
+    trace: dict[str, NDArray[np.float64]] = field(repr=False)
+    snapshots: tuple[tuple[tuple[float, float, float], ControllerRecord], ...] = field(repr=False)
+    outcome: Outcome
+    occ_map: OccupancyMap = field(repr=False)
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+    def to_json(self) -> dict[str, Any]:
+        o = self.outcome
+        return {
+            "scenario": self.scenario.name,
+            "seed": self.seed,
+            "success": o.success,
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
+            "real_time_factor": self.real_time_factor,
+            "collisions": o.collisions,
+            "min_clearance_m": o.min_clearance_m if math.isfinite(o.min_clearance_m) else None,
+            "states_visited": list(o.states_visited),
+            "time_in_state_s": o.time_in_state_s,
+            "decision": o.decision,
+            "exit": o.exit,
+            "failures": list(o.failures),
+            "distance_m": o.distance_m,
+            "net_yaw_rad": o.net_yaw_rad,
+            "fault": o.fault,
+        }
+
+
+@dataclass
+class Tick:
+    """What the live display and the logger get at every control tick."""
+
+    t_s: float
+    truth: GroundTruth
+    record: ControllerRecord
+    hands: HandForces
+    left: Wrench
+    right: Wrench
+    odometry: Odometry
+    scan: LaserScan | None
+    new_scan: bool
+
+
+class SimRun:
+    """One scenario run.
+
+    Args:
+        scenario: what to run.
+        config: controller configuration (SPEC defaults if None).
+        seed: seeds the sensors' noise, the user's disturbances and grip offsets.
+        gui: open the PyBullet window and draw paths and clusters in it.
+        engine: physics settings (240 Hz by default).
+        rollator: the robot's physical parameters (the i-Walk-like defaults if None).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        config: WalkerConfig | None = None,
+        seed: int = 0,
+        gui: bool = False,
+        engine: EngineConfig | None = None,
+        rollator: RollatorParams | None = None,
+    ) -> None:
+        self.scenario = scenario
+        self.rollator = rollator
+        self.config = config or WalkerConfig()
+        self.seed = seed
+        self.gui = gui
+        self.engine_config = dataclasses.replace(engine or EngineConfig(), gui=gui)
+        if scenario.user.grip_at_s < TARE_S:
+            raise ScenarioError(
+                f"{scenario.name}: user.grip_at_s must be >= {TARE_S} s (the hands-off tare)"
+            )
+        self.occ_map = load_map(resolve_map(scenario.map))
+
+    def run(self, on_tick: Callable[[Tick], None] | None = None) -> RunResult:
+        """Run to the scenario's duration; `on_tick` is called at every control tick."""
+        sc = self.scenario
+        cfg = self.config
+        root = np.random.default_rng(self.seed)
+        sensor_rng, user_rng, offset_rng = root.spawn(3)
+        wall_start = time.perf_counter()
+        engine = SimEngine(self.engine_config)
+        try:
+            world = SimWorld(
+                engine, self.occ_map, floor_friction=sc.floor_friction,
+                patches=[FrictionPatch(p.x_min, p.y_min, p.x_max, p.y_max, p.friction)
+                         for p in sc.patches],
+            )
+            robot = SimRollator(engine, world, sc.start_pose, params=self.rollator,
+                                rng=sensor_rng, motorised=sc.motorised)
+            static = _occupied_points(self.occ_map) if sc.fuse_map else None
+            controller = Controller(cfg, static_map_points_m=static)
+            user = make_user(sc.user, cfg.wrench.handle_offset_m, user_rng)
+            loop = _Loop(self, engine, robot, controller, user, offset_rng, on_tick)
+            fault = loop.run()
+        finally:
+            engine.close()
+        wall = time.perf_counter() - wall_start
+        trace = {k: np.asarray(v, dtype=np.float64) for k, v in loop.trace.items()}
+        outcome = evaluate(sc, trace, loop, fault)
+        return RunResult(sc, self.seed, float(loop.t_end), wall, trace, tuple(loop.snapshots),
+                         outcome, self.occ_map)
+
+
+def _occupied_points(occ_map: OccupancyMap) -> NDArray[np.float64]:
+    rows, cols = np.nonzero(occ_map.occupied)
+    x, y = occ_map.cell_to_world(rows, cols)
+    return np.stack([x, y], axis=1)
+
+
+class _Loop:
+    """The stepping loop and its bookkeeping (kept apart from setup for readability)."""
+
+    def __init__(self, run: SimRun, engine: SimEngine, robot: SimRollator,
+                 controller: Controller, user: Any, offset_rng: np.random.Generator,
+                 on_tick: Callable[[Tick], None] | None) -> None:
+        self.run_ = run
+        self.engine = engine
+        self.robot = robot
+        self.controller = controller
+        self.user = user
+        self.offset_rng = offset_rng
+        self.on_tick = on_tick
+        self.trace: dict[str, list[float]] = {k: [] for k in TRACE_FIELDS}
+        self.snapshots: list[tuple[tuple[float, float, float], ControllerRecord]] = []
+        self.collisions = 0
+        self.min_clearance = math.inf
+        self.decision: dict[str, Any] | None = None
+        self.exit: str | None = None
+        self.t_end = 0.0
+        self._draw = _GuiDrawer(engine.client_id) if run.gui else None
+
+    def run(self) -> str | None:
+        sc = self.run_.scenario
+        engine, robot = self.engine, self.robot
+        tare_left: list[Wrench] = []
+        tare_right: list[Wrench] = []
+        ctrl = RateTimer(CONTROL_HZ, engine.time_s)
+        clearance_timer = RateTimer(CLEARANCE_HZ, engine.time_s)
+        left = right = Wrench(0.0)
+        odom = Odometry(0.0)
+        scan: LaserScan | None = None
+        last_ctrl_t: float | None = None
+        last_snapshot = -math.inf
+        last_state = None
+        hands_were_on = False
+        in_collision = False
+        tared = False
+        hands = HandForces((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0, False)
+        try:
+            while engine.time_s < sc.duration_s - 1e-9:
+                t = engine.time_s
+                readings = robot.poll()
+                if readings.wrenches is not None:
+                    left, right = readings.wrenches
+                if readings.odometry is not None:
+                    odom = readings.odometry
+                new_scan = readings.scan is not None
+                if new_scan:
+                    scan = readings.scan
+                if not tared:
+                    if readings.wrenches is not None:
+                        tare_left.append(left)
+                        tare_right.append(right)
+                    if t >= TARE_S - 1e-9 and len(tare_left) >= 2:
+                        self.controller.tare(tare_left, tare_right)
+                        tared = True
+                if tared and ctrl.due(t):
+                    truth = robot.ground_truth()
+                    pose = (truth.pose.x_m, truth.pose.y_m, truth.pose.yaw_rad)
+                    hands = self.user.forces(t, pose, truth.v_mps)
+                    if hands.hands_on != hands_were_on:
+                        self._grip_offsets(hands.hands_on)
+                        hands_were_on = hands.hands_on
+                    robot.apply_handle_forces(hands.left, hands.right)
+                    dt = t - last_ctrl_t if last_ctrl_t is not None else 1.0 / CONTROL_HZ
+                    last_ctrl_t = t
+                    record = self.controller.step(left, right, scan, odom, dt)
+                    robot.apply_command(record.command)
+                    contact = robot.in_collision()
+                    if contact and not in_collision:
+                        self.collisions += 1
+                    in_collision = contact
+                    if clearance_timer.due(t):
+                        self.min_clearance = min(self.min_clearance, robot.min_clearance())
+                    self._bookkeep(t, truth, hands, record, odom)
+                    if record.state != last_state or t - last_snapshot >= SNAPSHOT_S:
+                        self.snapshots.append((pose, record))
+                        last_snapshot, last_state = t, record.state
+                    if self._draw is not None and record.planned:
+                        self._draw.draw(self.controller, record, truth)
+                    if self.on_tick is not None:
+                        self.on_tick(Tick(t, truth, record, hands, left, right, odom, scan,
+                                          new_scan))
+                engine.step(1)
+        except WalkerError as exc:
+            return f"{type(exc).__name__}: {exc}"
+        finally:
+            self.t_end = engine.time_s
+        return None
+
+    def _grip_offsets(self, on: bool) -> None:
+        """Each grip shifts each sensor's bias by a new amount (SPEC 2, thesis 5.1.2)."""
+        s = self.run_.scenario.user.grip_offset_n
+        for side in ("left", "right"):
+            if on and s > 0:
+                off = self.offset_rng.normal(0.0, s, size=2)
+                self.robot.set_sensor_offset(side, (0.0, float(off[0]), float(off[1])))
+            else:
+                self.robot.set_sensor_offset(side)
+
+    def _bookkeep(self, t: float, truth: GroundTruth, hands: HandForces,
+                  record: ControllerRecord, odom: Odometry) -> None:
+        levels = record.levels
+        row = (
+            t, truth.pose.x_m, truth.pose.y_m, truth.pose.yaw_rad, truth.v_mps,
+            truth.omega_radps, odom.v_mps, odom.omega_radps, record.inputs.push_left_n,
+            record.inputs.push_right_n, record.inputs.force_n, record.inputs.torque_nm,
+            hands.force_n, hands.torque_nm, record.u_d, record.omega_d, record.command.u_mps,
+            record.command.omega_radps, STATES.index(record.state), record.damping_ns_per_m,
+            len(levels[0].clusters) if levels else 0,
+            len(levels[-1].clusters) if len(levels) > 1 else 0,
+            float(record.inputs.hands_on), float(record.decided),
+        )
+        for k, v in zip(TRACE_FIELDS, row):
+            self.trace[k].append(v)
+        if self.decision is None and record.decided and record.selected is not None:
+            self.decision = {
+                "branch": branch_of(record.selected.phi_rad, DECISION_STRAIGHT_BAND_RAD),
+                "time_s": record.decision_time_s,
+                "at_s": t,
+                "phi_rad": record.selected.phi_rad,
+            }
+        if self.exit is None:
+            for name, region in self.run_.scenario.goals.items():
+                if region.contains(truth.pose.x_m, truth.pose.y_m):
+                    self.exit = name
+                    break
+
+
+def _unwrap_yaw(yaw: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.unwrap(yaw) if yaw.size else yaw
+
+
+def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
+             fault: str | None) -> Outcome:
+    """Check the scenario's success criteria against the trace."""
+    t = trace["t"]
+    states = trace["state"].astype(int)
+    visited: list[str] = []
+    for s in states:
+        name = STATES[s]
+        if not visited or visited[-1] != name:
+            visited.append(name)
+    dt = np.diff(t, append=t[-1] + 1.0 / CONTROL_HZ) if t.size else t
+    time_in = {name: float(dt[states == i].sum()) for i, name in enumerate(STATES)}
+    time_in = {k: v for k, v in time_in.items() if v > 0}
+    xy = np.stack([trace["x"], trace["y"]], axis=1)
+    distance = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if t.size > 1 else 0.0
+    yaw = _unwrap_yaw(trace["yaw"])
+    net_yaw = float(yaw[-1] - yaw[0]) if yaw.size else 0.0
+    s = sc.success
+    fails: list[str] = []
+    if fault is not None and s.no_fault:
+        fails.append(f"fault: {fault}")
+    if s.no_collision and loop.collisions:
+        fails.append(f"{loop.collisions} collision(s)")
+    for name in s.states_include:
+        if name not in visited:
+            fails.append(f"never entered {name}")
+    for name in s.states_exclude:
+        if name in visited:
+            fails.append(f"entered {name}")
+    if s.decision is not None:
+        got = loop.decision["branch"] if loop.decision else None
+        if got != s.decision:
+            fails.append(f"decided {got or 'nothing'}, expected {s.decision}")
+    if s.exit is not None and loop.exit != s.exit:
+        fails.append(f"left by {loop.exit or 'no exit'}, expected {s.exit}")
+    if s.min_distance_m is not None and distance < s.min_distance_m:
+        fails.append(f"travelled {distance:.2f} m < {s.min_distance_m} m")
+    if s.min_yaw_change_rad is not None:
+        need = s.min_yaw_change_rad
+        if (need >= 0 and net_yaw < need) or (need < 0 and net_yaw > need):
+            fails.append(f"turned {net_yaw:+.2f} rad, needed {need:+.2f} rad")
+    if s.max_abs_net_yaw_rad is not None and abs(net_yaw) > s.max_abs_net_yaw_rad:
+        fails.append(f"heading changed {net_yaw:+.2f} rad > {s.max_abs_net_yaw_rad} rad")
+    if s.min_yaw_span_rad is not None:
+        span = float(yaw.max() - yaw.min()) if yaw.size else 0.0
+        if span < s.min_yaw_span_rad:
+            fails.append(f"heading spanned {span:.2f} rad < {s.min_yaw_span_rad} rad")
+    idle = states == STATES.index("idle")
+    if s.max_speed_in_idle_mps is not None and idle.any():
+        # Skip the first IDLE_SETTLE_S in idle: from walking speed the base needs that long to
+        # brake within its acceleration limit and velocity-loop lag.
+        n = int(round(IDLE_SETTLE_S * CONTROL_HZ))
+        settled = idle & (np.convolve(idle, np.ones(n), "full")[: idle.size] >= n)
+        vmax = float(np.abs(trace["v_true"][settled]).max()) if settled.any() else 0.0
+        if vmax > s.max_speed_in_idle_mps:
+            fails.append(f"moved at {vmax:.3f} m/s in idle > {s.max_speed_in_idle_mps}")
+    if s.min_turn_in_idle_rad is not None:
+        turned = float(np.abs(np.diff(yaw)[idle[1:]]).sum()) if idle.any() else 0.0
+        if turned < s.min_turn_in_idle_rad:
+            fails.append(f"turned {turned:.2f} rad in idle < {s.min_turn_in_idle_rad} rad")
+    return Outcome(
+        success=not fails,
+        failures=tuple(fails),
+        collisions=loop.collisions,
+        min_clearance_m=loop.min_clearance,
+        states_visited=tuple(visited),
+        time_in_state_s=time_in,
+        decision=loop.decision,
+        exit=loop.exit,
+        distance_m=distance,
+        net_yaw_rad=net_yaw,
+        fault=fault,
+    )
+
+
+class _GuiDrawer:
+    """Draws the cluster paths of the latest plan in the PyBullet window (--gui)."""
+
+    COLOURS = ((1.0, 0.5, 0.0), (0.1, 0.4, 1.0))
+
+    def __init__(self, client_id: int) -> None:
+        self._cid = client_id
+        self._items: list[int] = []
+        self._last = -math.inf
+
+    def draw(self, controller: Controller, record: ControllerRecord, truth: GroundTruth) -> None:
+        import pybullet as p
+
+        from walker.bundle import path_length, path_points
+
+        if record.stamp_s - self._last < 0.25:
+            return
+        self._last = record.stamp_s
+        for item in self._items:
+            p.removeUserDebugItem(item, physicsClientId=self._cid)
+        self._items = []
+        pose = truth.pose
+        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        for li, level in enumerate(record.levels):
+            for cl in level.clusters:
+                pts = path_points(cl.phi_rad, cl.level_radius_m,
+                                  np.linspace(0, path_length(cl.phi_rad, cl.level_radius_m), 12))
+                world = [(pose.x_m + c * x - s * y, pose.y_m + s * x + c * y, 0.05)
+                         for x, y in pts]
+                width = 5 if record.selected is not None and cl.phi_rad == record.selected.phi_rad \
+                    and cl.level_radius_m == record.selected.level_radius_m else 2
+                for a, b in zip(world, world[1:]):
+                    self._items.append(p.addUserDebugLine(
+                        a, b, self.COLOURS[li % 2], lineWidth=width, physicsClientId=self._cid))
+        del controller

@@ -1,0 +1,49 @@
+# Beyond the thesis: crossroads, a doorway, a corridor with obstacles, the lab.
+scenarios:
+  - name: crossroads-left
+    description: "4-way crossing, take the left arm"
+    map: crossroads
+    start: [-5.5, 0.0, 0.0]
+    duration_s: 30.0
+    user: {kind: walker, speed_mps: 0.5, waypoints: [[-3.0, 0.0], [0.0, 6.0]]}
+    goals: &cross_goals
+      left_exit: {x_min: -1.0, y_min: 3.5, x_max: 1.0, y_max: 7.0}
+      right_exit: {x_min: -1.0, y_min: -7.0, x_max: 1.0, y_max: -3.5}
+      straight_exit: {x_min: 3.5, y_min: -1.0, x_max: 7.0, y_max: 1.0}
+    success: {states_include: [observing], decision: left, exit: left_exit}
+
+  - name: crossroads-right
+    description: "4-way crossing, take the right arm"
+    map: crossroads
+    start: [-5.5, 0.0, 0.0]
+    duration_s: 30.0
+    user: {kind: walker, speed_mps: 0.5, waypoints: [[-3.0, 0.0], [0.0, -6.0]]}
+    goals: *cross_goals
+    success: {states_include: [observing], decision: right, exit: right_exit}
+
+  - name: crossroads-straight
+    description: "4-way crossing, keep straight on"
+    map: crossroads
+    start: [-5.5, 0.0, 0.0]
+    duration_s: 30.0
+    user: {kind: walker, speed_mps: 0.5, waypoints: [[6.0, 0.0]]}
+    goals: *cross_goals
+    success: {states_include: [observing], exit: straight_exit}
+
+  - name: doorway
+    description: "walk at a 0.9 m door: narrower than the 0.8 m cluster span plus inflation, so the planner stops the user safely in front of it"
+    map: doorway
+    start: [-3.0, 0.0, 0.0]
+    duration_s: 16.0
+    user: {kind: walker, speed_mps: 0.5, waypoints: [[5.0, 0.0]]}
+    success: {states_include: [idle], max_speed_in_idle_mps: 0.1}
+
+  - name: lab-run
+    description: "from the Experiments Space through the opening into the Test-Drive Space"
+    map: lab
+    start: [3.0, 2.5, 0.0]
+    duration_s: 40.0
+    user: {kind: walker, speed_mps: 0.5, waypoints: [[8.0, 2.5], [12.0, 2.5]]}
+    goals:
+      test_drive: {x_min: 10.0, y_min: 0.5, x_max: 16.0, y_max: 5.0}
+    success: {exit: test_drive}
