@@ -48,6 +48,7 @@ TRACE_FIELDS = (
     "t", "x", "y", "yaw", "v_true", "omega_true", "v_odom", "omega_odom", "push_left",
     "push_right", "force", "torque", "user_force", "user_torque", "u_d", "omega_d", "u_cmd",
     "omega_cmd", "state", "damping", "n_near", "n_far", "hands_on", "decided",
+    "raw_left_fz", "raw_right_fz",
 )
 
 
@@ -272,7 +273,7 @@ class _Loop:
                     in_collision = contact
                     if clearance_timer.due(t):
                         self.min_clearance = min(self.min_clearance, robot.min_clearance())
-                    self._bookkeep(t, truth, hands, record, odom)
+                    self._bookkeep(t, truth, hands, record, odom, left, right)
                     if record.state != last_state or t - last_snapshot >= SNAPSHOT_S:
                         self.snapshots.append((pose, record))
                         last_snapshot, last_state = t, record.state
@@ -299,7 +300,7 @@ class _Loop:
                 self.robot.set_sensor_offset(side)
 
     def _bookkeep(self, t: float, truth: GroundTruth, hands: HandForces,
-                  record: ControllerRecord, odom: Odometry) -> None:
+                  record: ControllerRecord, odom: Odometry, left: Wrench, right: Wrench) -> None:
         levels = record.levels
         row = (
             t, truth.pose.x_m, truth.pose.y_m, truth.pose.yaw_rad, truth.v_mps,
@@ -310,6 +311,7 @@ class _Loop:
             len(levels[0].clusters) if levels else 0,
             len(levels[-1].clusters) if len(levels) > 1 else 0,
             float(record.inputs.hands_on), float(record.decided),
+            left.force_n[2], right.force_n[2],
         )
         for k, v in zip(TRACE_FIELDS, row):
             self.trace[k].append(v)

@@ -47,6 +47,8 @@ class UserSpec:
     """The simulated user (see `walker.sim.user`). Forces N, torques N·m, times s.
 
     `script` applies to kind "script"; speed, waypoints and gains to kind "walker".
+    `speed_hold_gain_ns_per_m` makes a scripted user also resist the rollator rolling away
+    (a person turning in place holds it there): F += -gain * v.
     """
 
     kind: Literal["script", "walker"] = "walker"
@@ -70,6 +72,7 @@ class UserSpec:
     gait_ripple_n: float = 1.0
     gait_hz: float = 0.9
     grip_offset_n: float = 0.5
+    speed_hold_gain_ns_per_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind == "script" and not self.script:
@@ -249,8 +252,9 @@ def _expand_family(family: dict[str, Any], where: str) -> list[dict[str, Any]]:
     out = []
     for movement, mdef in family["movements"].items():
         for speed, gain in family["speeds"].items():
-            entry = {**family["base"], **{k: v for k, v in mdef.items() if k != "script"}}
-            user = dict(family["base"].get("user", {}))
+            entry = {**family["base"], **{k: v for k, v in mdef.items()
+                                          if k not in ("script", "user")}}
+            user = {**family["base"].get("user", {}), **mdef.get("user", {})}
             user["script"] = [
                 {**seg, "force_n": gain * seg.get("force_n", 0.0),
                  "torque_nm": gain * seg.get("torque_nm", 0.0)}

@@ -110,7 +110,8 @@ class ScriptedUser(SimUser):
     """Open-loop force/torque script (thesis experiments)."""
 
     def intent(self, t_s, pose, speed_mps):
-        return segment_value(self.spec.script, t_s)
+        force, torque = segment_value(self.spec.script, t_s)
+        return force - self.spec.speed_hold_gain_ns_per_m * speed_mps, torque
 
 
 class IntentUser(SimUser):

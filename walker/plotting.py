@@ -121,3 +121,65 @@ def plot_plan(report: PlanReport, path: str | Path) -> Path:
     return out
 
 
+
+
+STATE_COLOURS = {"normal": "tab:green", "observing": "gold", "assistive": "tab:purple",
+                 "idle": "tab:red"}
+
+
+def plot_run(result: Any, path: str | Path) -> Path:
+    """The thesis' run figure for a `walker sim` result: trajectory with cluster snapshots on the
+    map, force and torque, and velocities (admittance vs command vs real) over time."""
+    from walker.record import STATES
+
+    plt = pyplot()
+    tr = result.trace
+    fig = plt.figure(figsize=(13, 8))
+    grid = fig.add_gridspec(3, 2, width_ratios=(1.1, 1.0))
+    ax_map = fig.add_subplot(grid[:, 0])
+    draw_map(ax_map, result.occ_map)
+    states = tr["state"].astype(int)
+    for i, name in enumerate(STATES):
+        sel = states == i
+        if sel.any():
+            ax_map.scatter(tr["x"][sel], tr["y"][sel], s=2, color=STATE_COLOURS[name], label=name)
+    for pose, rec in result.snapshots:
+        x, y, yaw = pose
+        for li, level in enumerate(rec.levels):
+            for c in level.clusters:
+                s = np.linspace(0, path_length(c.phi_rad, c.level_radius_m), 30)
+                pts = to_map(path_points(c.phi_rad, c.level_radius_m, s), x, y, yaw)
+                ax_map.plot(pts[:, 0], pts[:, 1], color=LEVEL_COLOURS[li % 4], lw=0.8, alpha=0.6)
+    pad = 1.5
+    ax_map.set_xlim(tr["x"].min() - pad - 2, tr["x"].max() + pad + 2)
+    ax_map.set_ylim(tr["y"].min() - pad - 2, tr["y"].max() + pad + 2)
+    ax_map.set_aspect("equal")
+    ax_map.set_title(f"{result.scenario.name} (seed {result.seed}): trajectory, clusters every "
+                     "second and at state changes", fontsize=9)
+    ax_map.legend(loc="upper right", fontsize=7, markerscale=4)
+    t = tr["t"]
+    ax_f = fig.add_subplot(grid[0, 1])
+    ax_f.plot(t, tr["force"], label="F_h (N)")
+    ax_f.plot(t, tr["torque"], label="tau_h (N·m)")
+    ax_f.set_ylabel("input")
+    ax_f.legend(fontsize=7)
+    ax_v = fig.add_subplot(grid[1, 1], sharex=ax_f)
+    ax_v.plot(t, tr["u_d"], label="u_d admittance")
+    ax_v.plot(t, tr["u_cmd"], "--", label="u_cmd command")
+    ax_v.plot(t, tr["v_true"], ":", label="v real")
+    ax_v.set_ylabel("m/s")
+    ax_v.legend(fontsize=7)
+    ax_w = fig.add_subplot(grid[2, 1], sharex=ax_f)
+    ax_w.plot(t, tr["omega_d"], label="omega_d admittance")
+    ax_w.plot(t, tr["omega_cmd"], "--", label="omega_cmd command")
+    ax_w.plot(t, tr["omega_true"], ":", label="omega real")
+    ax_w.set_ylabel("rad/s")
+    ax_w.set_xlabel("t (s)")
+    ax_w.legend(fontsize=7)
+    for ax in (ax_f, ax_v, ax_w):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -27,18 +27,21 @@ family:
         - {start_s: 8.0, end_s: 11.5, force_n: 14.0}
       success: {min_distance_m: 1.5, max_abs_net_yaw_rad: 0.4}
     turn360_left:
+      user: {grip_n: 8.0, speed_hold_gain_ns_per_m: 150.0}
       description: "turn in place to the left (counter-clockwise)"
       start: [0.0, 0.0, 0.0]
       duration_s: 22.0
       script: [{start_s: 0.0, end_s: 20.0, torque_nm: 6.0}]
       success: {min_yaw_change_rad: 5.65}
     turn360_right:
+      user: {grip_n: 8.0, speed_hold_gain_ns_per_m: 150.0}
       description: "turn in place to the right (clockwise)"
       start: [0.0, 0.0, 0.0]
       duration_s: 22.0
       script: [{start_s: 0.0, end_s: 20.0, torque_nm: -6.0}]
       success: {min_yaw_change_rad: -5.65}
     left_right:
+      user: {grip_n: 8.0, speed_hold_gain_ns_per_m: 150.0}
       description: "turn in place left, then right"
       start: [0.0, 0.0, 0.0]
       script:

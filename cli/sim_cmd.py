@@ -1,0 +1,268 @@
+"""`walker sim`: run a scenario in the PyBullet harness, list them, run batteries, record demos.
+
+`walker sim SCENARIO` runs one scenario (the group forwards any name that is not a subcommand
+to `run`), `walker sim --list` lists them, `walker sim battery` and `walker sim record` are
+subcommands.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console, Group
+from rich.live import Live
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+from typer.core import TyperGroup
+
+from walker.config import WalkerConfig, apply_params, load_config
+from walker.errors import InputError
+
+
+class SimGroup(TyperGroup):
+    """Forwards `walker sim NAME ...` to `walker sim run NAME ...`."""
+
+    def parse_args(self, ctx, args):  # type: ignore[no-untyped-def]
+        if args and not args[0].startswith("-") and args[0] not in self.commands:
+            args = ["run", *args]
+        return super().parse_args(ctx, args)
+
+
+app = typer.Typer(cls=SimGroup, help="Physics-in-the-loop runs of the controller in PyBullet.",
+                  invoke_without_command=True)
+
+
+def effective_config(config: Path | None, params: Path | None) -> WalkerConfig:
+    cfg = load_config(config)
+    return apply_params(cfg, params) if params is not None else cfg
+
+
+@app.callback()
+def sim_main(
+    ctx: typer.Context,
+    list_: Annotated[bool, typer.Option("--list", help="List the shipped scenarios.")] = False,
+) -> None:
+    """Run scenarios: `walker sim SCENARIO`, `walker sim --list`, `walker sim battery`."""
+    if list_:
+        from walker.sim.scenario import builtin_scenarios
+
+        table = Table(title="walker scenarios", show_lines=False)
+        table.add_column("scenario", style="cyan")
+        table.add_column("map")
+        table.add_column("s", justify="right")
+        table.add_column("description")
+        for sc in builtin_scenarios().values():
+            alias = f" (alias {', '.join(sc.aliases)})" if sc.aliases else ""
+            mark = " [thesis]" if sc.thesis else ""
+            table.add_row(sc.name + alias, sc.map, f"{sc.duration_s:g}",
+                          sc.description + mark)
+        Console().print(table)
+        raise typer.Exit(0)
+    if ctx.invoked_subcommand is None:
+        typer.echo(ctx.get_help())
+        raise typer.Exit(0)
+
+
+STATE_STYLE = {"normal": "green", "observing": "yellow", "assistive": "magenta", "idle": "red"}
+
+
+def live_table(tick) -> Table:  # type: ignore[no-untyped-def]
+    """The live state table of one control tick."""
+    r = tick.record
+    t = Table(show_header=False, box=None, padding=(0, 1))
+    t.add_column(style="cyan")
+    t.add_column()
+    t.add_column(style="cyan")
+    t.add_column()
+    style = STATE_STYLE.get(r.state, "white")
+    levels = " / ".join(f"R{lv.radius_m:g}: {len(lv.clusters)}" for lv in r.levels) or "-"
+    votes = ", ".join(f"{math.degrees(c.phi_rad):+.0f}°:{c.votes:.1f}" for c in r.clusters
+                      if c.votes > 0) or "-"
+    t.add_row("t", f"{tick.t_s:6.2f} s", "state", f"[{style}]{r.state}[/] ({r.mode})")
+    t.add_row("u_d / omega_d", f"{r.u_d:+.2f} m/s {r.omega_d:+.2f} rad/s",
+              "u_cmd / omega_cmd", f"{r.command.u_mps:+.2f} m/s {r.command.omega_radps:+.2f} rad/s")
+    t.add_row("F_h / tau_h", f"{r.inputs.force_n:+6.1f} N {r.inputs.torque_nm:+5.2f} N·m",
+              "damping", f"{r.damping_ns_per_m:.2f} N·s/m")
+    t.add_row("clusters", levels, "votes", votes + (" [bold]decided[/]" if r.decided else ""))
+    t.add_row("true v / omega", f"{tick.truth.v_mps:+.2f} m/s {tick.truth.omega_radps:+.2f} rad/s",
+              "hands on", str(r.inputs.hands_on))
+    return t
+
+
+def summary_table(d: dict) -> Table:  # type: ignore[type-arg]
+    t = Table(title=f"{d['scenario']} (seed {d['seed']}): "
+                    + ("[green]success[/]" if d["success"] else "[red]failed[/]"))
+    t.add_column("metric", style="cyan")
+    t.add_column("value")
+    clr = d["min_clearance_m"]
+    rows = [
+        ("sim / wall time", f"{d['sim_time_s']:.1f} s / {d['wall_time_s']:.1f} s "
+                            f"(real-time factor {d['real_time_factor']:.1f})"),
+        ("collisions", str(d["collisions"])),
+        ("min clearance", "> 1 m" if clr is None else f"{clr:.3f} m"),
+        ("states visited", " -> ".join(d["states_visited"])),
+        ("time in state", ", ".join(f"{k} {v:.1f} s" for k, v in d["time_in_state_s"].items())),
+        ("decision", "-" if d["decision"] is None else
+         f"{d['decision']['branch']} after {d['decision']['time_s']:.2f} s of observing"),
+        ("exit", d["exit"] or "-"),
+        ("distance / net turn", f"{d['distance_m']:.2f} m / {math.degrees(d['net_yaw_rad']):+.0f}°"),
+    ]
+    if d["fault"]:
+        rows.append(("fault", d["fault"]))
+    for f in d["failures"]:
+        rows.append(("[red]failed[/]", f))
+    for k, v in rows:
+        t.add_row(k, v)
+    return t
+
+
+@app.command("run")
+def run(
+    scenario: Annotated[str, typer.Argument(help="Scenario name (walker sim --list) or YAML file.")],
+    seed: Annotated[int, typer.Option(help="Seed of sensor noise and user; 0 keeps the "
+                                      "scenario's scripted user, others randomise it.")] = 0,
+    gui: Annotated[bool, typer.Option(help="Open the PyBullet window and draw the clusters.")] = False,
+    params: Annotated[Optional[Path], typer.Option(help="Admittance params.yaml "
+                                                   "(walker identify --out).")] = None,
+    config: Annotated[Optional[Path], typer.Option("--config", "-c",
+                                                   help="Controller configuration YAML.")] = None,
+    duration: Annotated[Optional[float], typer.Option(help="Override the duration, s.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object only.")] = False,
+    log: Annotated[Optional[Path], typer.Option(help="Write the run as a ROS 2 MCAP bag in "
+                                                "this new directory.")] = None,
+    plot: Annotated[Optional[Path], typer.Option(help="Write the run figure (needs "
+                                                 "walker[plot]).")] = None,
+) -> None:
+    """Run one scenario headless (or with --gui) and check its success criteria."""
+    from walker.sim.battery import randomised
+    from walker.sim.harness import SimRun
+    from walker.sim.scenario import find_scenario
+
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise InputError(f"--duration must be > 0 s, got {duration}")
+    if seed < 0:
+        raise InputError(f"--seed must be >= 0, got {seed}")
+    sc = find_scenario(scenario)
+    if duration is not None:
+        sc = sc.with_duration(duration)
+    cfg = effective_config(config, params)
+    sim = SimRun(randomised(sc, seed), cfg, seed=seed, gui=gui)
+    logger = _open_log(log) if log is not None else None
+    console = Console(stderr=True)
+    try:
+        if as_json:
+            result = sim.run(logger.tick if logger else None)
+        else:
+            result = _run_live(sim, console, logger)
+    finally:
+        if logger is not None:
+            logger.close()
+    d = result.to_json()
+    if plot is not None:
+        from walker.plotting import plot_run
+
+        plot_run(result, plot)
+    if as_json:
+        typer.echo(json.dumps(d))
+    else:
+        Console().print(summary_table(d))
+        if log is not None:
+            console.print(f"log written to {log}")
+        if plot is not None:
+            console.print(f"figure written to {plot}")
+    if d["fault"]:
+        raise typer.Exit(3)
+    raise typer.Exit(0 if d["success"] else 1)
+
+
+def _run_live(sim, console: Console, logger):  # type: ignore[no-untyped-def]
+    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                        TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"),
+                        TimeRemainingColumn(), console=console)
+    task = progress.add_task(sim.scenario.name, total=sim.scenario.duration_s)
+    state = {"last": 0.0}
+    with Live(Group(Table(), progress), console=console, refresh_per_second=8,
+              transient=False) as live:
+        def on_tick(tick):  # type: ignore[no-untyped-def]
+            if logger is not None:
+                logger.tick(tick)
+            now = time.perf_counter()
+            if now - state["last"] >= 0.1:
+                state["last"] = now
+                progress.update(task, completed=tick.t_s)
+                live.update(Group(live_table(tick), progress))
+
+        result = sim.run(on_tick)
+        progress.update(task, completed=sim.scenario.duration_s)
+    return result
+
+
+def _open_log(directory: Path):  # type: ignore[no-untyped-def]
+    from walker.sim.sim_log import SimLogger
+
+    return SimLogger(directory)
+
+
+@app.command("battery")
+def battery(
+    scenarios: Annotated[Optional[list[str]], typer.Argument(
+        help="Scenarios to run (default: every thesis scenario).")] = None,
+    seeds: Annotated[int, typer.Option(help="Seeds per scenario (randomised users).")] = 5,
+    jobs: Annotated[int, typer.Option(help="Parallel processes.")] = 2,
+    params: Annotated[Optional[Path], typer.Option(help="Admittance params.yaml.")] = None,
+    config: Annotated[Optional[Path], typer.Option("--config", "-c")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object only.")] = False,
+) -> None:
+    """Run scenarios x seeds with randomised users; exit 1 if any run fails."""
+    from walker.sim.battery import run_battery
+    from walker.sim.scenario import builtin_scenarios, find_scenario
+
+    if seeds < 1:
+        raise InputError(f"--seeds must be >= 1, got {seeds}")
+    if jobs < 1:
+        raise InputError(f"--jobs must be >= 1, got {jobs}")
+    chosen = ([find_scenario(n) for n in scenarios] if scenarios else
+              [sc for sc in builtin_scenarios().values() if sc.thesis])
+    cfg = effective_config(config, params)
+    console = Console(stderr=True)
+    t0 = time.perf_counter()
+    with Progress(TextColumn("battery"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                  TimeRemainingColumn(), console=console, disable=as_json) as progress:
+        task = progress.add_task("runs", total=len(chosen) * seeds)
+        rows = run_battery(chosen, seeds, jobs, cfg,
+                           on_done=lambda _out: progress.advance(task))
+    wall = time.perf_counter() - t0
+    ok = all(r.successes == r.runs for r in rows)
+    if as_json:
+        typer.echo(json.dumps({"success": ok, "seeds": seeds, "wall_time_s": wall,
+                               "scenarios": [r.to_json() for r in rows]}))
+    else:
+        table = Table(title=f"battery: {len(chosen)} scenarios x {seeds} seeds "
+                            f"({wall:.0f} s wall)")
+        for col in ("scenario", "success", "collisions", "min clearance (m)",
+                    "decision median / p90 (s)", "RTF"):
+            table.add_column(col, justify="right" if col != "scenario" else "left")
+        for r in rows:
+            dec = ("-" if r.decision_time_median_s is None else
+                   f"{r.decision_time_median_s:.2f} / {r.decision_time_p90_s:.2f}")
+            clr = "> 1" if not math.isfinite(r.min_clearance_m) else f"{r.min_clearance_m:.3f}"
+            style = "green" if r.successes == r.runs else "red"
+            table.add_row(r.scenario, f"[{style}]{r.successes}/{r.runs}[/]", str(r.collisions),
+                          clr, dec, f"{r.real_time_factor:.1f}")
+        Console().print(table)
+        for r in rows:
+            for seed, why in r.failures:
+                console.print(f"[red]{r.scenario} seed {seed}:[/] {why}")
+    raise typer.Exit(0 if ok else 1)
+
+
+def register(root: typer.Typer) -> None:
+    """Add `walker sim` to the root app."""
+    from walker.cli import record_cmd  # noqa: F401  (adds `walker sim record`)
+
+    root.add_typer(app, name="sim")
