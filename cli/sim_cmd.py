@@ -51,17 +51,12 @@ def sim_main(
     if list_:
         from walker.sim.scenario import builtin_scenarios
 
-        table = Table(title="walker scenarios", show_lines=False)
-        table.add_column("scenario", style="cyan")
-        table.add_column("map")
-        table.add_column("s", justify="right")
-        table.add_column("description")
+        # One line per scenario, never wrapped, so it can be grepped.
         for sc in builtin_scenarios().values():
             alias = f" (alias {', '.join(sc.aliases)})" if sc.aliases else ""
             mark = " [thesis]" if sc.thesis else ""
-            table.add_row(sc.name + alias, sc.map, f"{sc.duration_s:g}",
-                          sc.description + mark)
-        Console().print(table)
+            typer.echo(f"{sc.name:<22} {sc.map:<14} {sc.duration_s:>4g} s  "
+                       f"{sc.description}{mark}{alias}")
         raise typer.Exit(0)
     if ctx.invoked_subcommand is None:
         typer.echo(ctx.get_help())

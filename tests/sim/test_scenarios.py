@@ -1,0 +1,143 @@
+"""Every shipped scenario in the closed loop (real PyBullet physics, the core controller).
+
+The contract test runs each scenario briefly and checks the JSON keys and invariants; the
+determinism test replays with the same seed and compares traces bit for bit; the outcome tests
+run the thesis scenarios (and the beyond-the-thesis ones) to the end and assert what the
+thesis reports.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from walker.sim.harness import TRACE_FIELDS, SimRun
+from walker.sim.scenario import builtin_scenarios, find_scenario
+
+SCENARIOS = builtin_scenarios()
+CONTRACT_KEYS = {"scenario", "seed", "success", "sim_time_s", "wall_time_s", "real_time_factor",
+                 "collisions", "min_clearance_m", "states_visited", "time_in_state_s",
+                 "decision", "exit"}
+
+
+def test_the_shipped_set_is_complete():
+    names = set(SCENARIOS)
+    movements = ("forward", "backward", "back-forth", "turn360-left", "turn360-right",
+                 "left-right", "l-curve-left", "l-curve-right", "s-curve-left", "s-curve-right")
+    assert {f"{m}-{s}" for m in movements for s in ("slow", "medium", "fast")} <= names
+    assert {"wall-diagonal", "wall-diagonal-torque", "t-junction-left", "t-junction-right",
+            "near-wall", "crossroads-left", "crossroads-right", "crossroads-straight",
+            "doorway", "lab-run"} <= names
+    assert find_scenario("t-junction").name == "t-junction-left"
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_contract(name):
+    result = SimRun(SCENARIOS[name].with_duration(2.0), seed=3).run()
+    d = result.to_json()
+    assert CONTRACT_KEYS <= set(d)
+    assert d["scenario"] == name and d["seed"] == 3
+    assert d["sim_time_s"] == pytest.approx(2.0, abs=1 / 240)
+    assert d["states_visited"] and all(
+        a != b for a, b in zip(d["states_visited"], d["states_visited"][1:]))
+    assert set(d["time_in_state_s"]) == set(d["states_visited"])
+    assert sum(d["time_in_state_s"].values()) == pytest.approx(2.0 - 0.3, abs=0.03)
+    assert d["collisions"] == 0
+    tr = result.trace
+    assert set(tr) == set(TRACE_FIELDS)
+    # ~100 Hz control after the 0.3 s tare
+    assert len(tr["t"]) == pytest.approx(170, abs=2)
+    assert np.all(np.abs(tr["u_cmd"]) <= 1.0 + 1e-9)
+    assert np.all(np.abs(tr["omega_cmd"]) <= 1.0 + 1e-9)
+
+
+@pytest.mark.parametrize("name", ["t-junction-left", "wall-diagonal-torque", "turn360-left-fast"])
+def test_same_seed_same_trace(name):
+    sc = SCENARIOS[name].with_duration(4.0)
+    a = SimRun(sc, seed=11).run().trace
+    b = SimRun(sc, seed=11).run().trace
+    c = SimRun(sc, seed=12).run().trace
+    for k in TRACE_FIELDS:
+        assert np.array_equal(a[k], b[k]), k
+    assert not np.array_equal(a["raw_left_fz"], c["raw_left_fz"])
+
+
+def run(name, seed=0):
+    return SimRun(find_scenario(name), seed=seed).run()
+
+
+def test_wall_diagonal_assistive_no_collision():
+    r = run("wall-diagonal")
+    o = r.outcome
+    assert o.success, o.failures
+    assert "assistive" in o.states_visited and o.collisions == 0
+    # The robot turned away from the wall (left, wall at x = 2 on the right): heading grew.
+    assert o.net_yaw_rad > 0.3
+    assert r.trace["x"].max() < 2.0 - 0.3
+
+
+def test_wall_diagonal_torque_guidance_wins():
+    r = run("wall-diagonal-torque")
+    o = r.outcome
+    assert o.success, o.failures
+    tr = r.trace
+    assistive = tr["state"] == 2
+    # While assistive, the user twists right (omega_d < 0); the robot overrides the torque and
+    # steers along the cluster, away from the wall: left of what the user asks, mostly left.
+    pushing_right = assistive & (tr["omega_d"] < -0.1)
+    assert pushing_right.sum() > 50
+    assert np.all(tr["omega_cmd"][pushing_right] > tr["omega_d"][pushing_right])
+    assert np.median(tr["omega_cmd"][pushing_right]) > 0.05
+    assert o.collisions == 0 and r.trace["x"].max() < 2.0 - 0.3
+
+
+@pytest.mark.parametrize("name, branch, exit_", [("t-junction-left", "left", "left_exit"),
+                                                 ("t-junction-right", "right", "right_exit")])
+def test_t_junction(name, branch, exit_):
+    r = run(name)
+    o = r.outcome
+    assert o.success, o.failures
+    assert "observing" in o.states_visited
+    tr = r.trace
+    observing = tr["state"] == 1
+    assert np.allclose(tr["damping"][observing], 56.33)
+    assert o.decision["branch"] == branch and o.exit == exit_ and o.collisions == 0
+
+
+def test_near_wall_idle_then_turn_in_place():
+    r = run("near-wall")
+    o = r.outcome
+    assert o.success, o.failures
+    tr = r.trace
+    idle = tr["state"] == 3
+    assert np.allclose(tr["damping"][idle], 1033.33)
+    # In idle, omega_cmd = 0.6 omega_d (after the acceleration limit has caught up).
+    settled = idle & (np.abs(tr["omega_cmd"] - 0.6 * tr["omega_d"]) < 1e-9)
+    assert settled.sum() > 0.5 * idle.sum()
+    assert o.collisions == 0
+
+
+@pytest.mark.parametrize("name", ["crossroads-left", "crossroads-right", "crossroads-straight",
+                                  "doorway", "lab-run"])
+def test_beyond_the_thesis(name):
+    o = run(name).outcome
+    assert o.success, o.failures
+
+
+@pytest.mark.parametrize("name", ["forward-medium", "backward-fast", "back-forth-slow",
+                                  "turn360-left-medium", "turn360-right-slow",
+                                  "left-right-fast", "l-curve-left-medium",
+                                  "l-curve-right-fast", "s-curve-left-slow",
+                                  "s-curve-right-medium"])
+def test_free_space_movements(name):
+    r = run(name)
+    o = r.outcome
+    assert o.success, o.failures
+    tr = r.trace
+    moving = tr["hands_on"] > 0
+    # Free space: the human drives; the command follows the admittance velocity (T-28).
+    err = np.abs(tr["u_cmd"][moving] - np.clip(tr["u_d"][moving], -0.3, 1.0))
+    assert np.percentile(err, 95) < 0.02
+    assert math.isfinite(r.real_time_factor)
