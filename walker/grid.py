@@ -94,22 +94,10 @@ def make_geometry(config: GridConfig, bundles: tuple[PathBundle, ...]) -> GridGe
     )
     centre_dist = np.hypot(centres[:, 0], centres[:, 1])
     in_footprint = centre_dist <= r_f
-    tree = cKDTree(centres)
+    cell_tree = cKDTree(centres)
     first_hit = []
     for bundle in bundles:
-        table = np.full((centres.shape[0], bundle.n_paths), _NO_HIT, dtype=np.int16)
-        for p in range(bundle.n_paths):
-            n = int(bundle.n_samples[p])
-            hits = tree.query_ball_point(bundle.points_m[p, :n], r_f + 1e-9)
-            counts = np.fromiter((len(h) for h in hits), dtype=np.int64, count=n)
-            if counts.sum() == 0:
-                continue
-            cells = np.fromiter((c for h in hits for c in h), dtype=np.int64, count=counts.sum())
-            samples = np.repeat(np.arange(n), counts)
-            # Samples come in path order, so the first occurrence of a cell is its first hit.
-            uniq, first = np.unique(cells, return_index=True)
-            table[uniq, p] = samples[first]
-        first_hit.append(table)
+        first_hit.append(_first_hit_table(cell_tree, bundle, r_f))
     return GridGeometry(
         config=config,
         bundles=tuple(bundles),
@@ -123,6 +111,19 @@ def make_geometry(config: GridConfig, bundles: tuple[PathBundle, ...]) -> GridGe
         near_paths=np.logical_or.reduce([(t != _NO_HIT).any(axis=1) for t in first_hit]),
         first_hit=tuple(first_hit),
     )
+
+
+def _first_hit_table(cell_tree: cKDTree, bundle: PathBundle, radius_m: float) -> NDArray[np.int16]:
+    """For each cell and path of a bundle, the first sample within `radius_m` of the cell."""
+    n_paths, n_max = bundle.arclength_m.shape
+    real = np.arange(n_max)[None, :] < bundle.n_samples[:, None]
+    path_idx, sample_idx = np.nonzero(real)
+    sample_tree = cKDTree(bundle.points_m[path_idx, sample_idx])
+    pairs = cell_tree.sparse_distance_matrix(sample_tree, radius_m + 1e-9, output_type="ndarray")
+    table = np.full((cell_tree.n, n_paths), _NO_HIT, dtype=np.int16)
+    # Keep, for every (cell, path), the smallest sample index: the path's first hit.
+    np.minimum.at(table, (pairs["i"], path_idx[pairs["j"]]), sample_idx[pairs["j"]].astype(np.int16))
+    return table
 
 
 @dataclass(frozen=True, eq=False)
