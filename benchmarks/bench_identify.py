@@ -51,6 +51,7 @@ def main() -> None:
     args = parser.parse_args()
 
     from typer.testing import CliRunner
+
     from walker.cli.app import app
 
     with tempfile.TemporaryDirectory() as tmp:

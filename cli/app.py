@@ -7,7 +7,6 @@ bug and keeps its traceback.
 
 from __future__ import annotations
 
-
 import typer
 from typer.core import TyperGroup
 

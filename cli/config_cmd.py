@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 import yaml
@@ -16,10 +16,10 @@ app = typer.Typer(help="Inspect the controller configuration.", no_args_is_help=
 @app.command("show")
 def show(
     config: Annotated[
-        Optional[Path], typer.Option("--config", "-c", help="Configuration YAML to overlay.")
+        Path | None, typer.Option("--config", "-c", help="Configuration YAML to overlay.")
     ] = None,
     params: Annotated[
-        Optional[Path], typer.Option("--params", help="Admittance params.yaml to apply.")
+        Path | None, typer.Option("--params", help="Admittance params.yaml to apply.")
     ] = None,
     as_yaml: Annotated[bool, typer.Option("--yaml", help="Print YAML instead of a table.")] = False,
 ) -> None:

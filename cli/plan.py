@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -80,9 +80,9 @@ def plan(
     omega_d: Annotated[float, typer.Option("--omega-d", help="Desired yaw rate omega_d, "
                                            "rad/s (positive = left).")] = 0.0,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object only.")] = False,
-    plot: Annotated[Optional[Path], typer.Option(help="Write a figure of the map, paths and "
+    plot: Annotated[Path | None, typer.Option(help="Write a figure of the map, paths and "
                                                  "clusters (needs walker[plot]).")] = None,
-    config: Annotated[Optional[Path], typer.Option("--config", "-c",
+    config: Annotated[Path | None, typer.Option("--config", "-c",
                                                    help="Configuration YAML.")] = None,
 ) -> None:
     """One controller planning cycle on a lidar scan cast from a map at a pose."""

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -14,7 +14,7 @@ from walker.cli.sim_cmd import app
 
 @app.command("record")
 def record(
-    movements: Annotated[Optional[list[str]], typer.Option(
+    movements: Annotated[list[str] | None, typer.Option(
         "--movements", "-m", help="Movements to record (repeat the option); default the six "
         "training movements: forward backward back_forth turn360_left turn360_right "
         "left_right.")] = None,

@@ -11,7 +11,7 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console, Group
@@ -122,15 +122,15 @@ def run(
     seed: Annotated[int, typer.Option(help="Seed of sensor noise and user; 0 keeps the "
                                       "scenario's scripted user, others randomise it.")] = 0,
     gui: Annotated[bool, typer.Option(help="Open the PyBullet window and draw the clusters.")] = False,
-    params: Annotated[Optional[Path], typer.Option(help="Admittance params.yaml "
+    params: Annotated[Path | None, typer.Option(help="Admittance params.yaml "
                                                    "(walker identify --out).")] = None,
-    config: Annotated[Optional[Path], typer.Option("--config", "-c",
+    config: Annotated[Path | None, typer.Option("--config", "-c",
                                                    help="Controller configuration YAML.")] = None,
-    duration: Annotated[Optional[float], typer.Option(help="Override the duration, s.")] = None,
+    duration: Annotated[float | None, typer.Option(help="Override the duration, s.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object only.")] = False,
-    log: Annotated[Optional[Path], typer.Option(help="Write the run as a ROS 2 MCAP bag in "
+    log: Annotated[Path | None, typer.Option(help="Write the run as a ROS 2 MCAP bag in "
                                                 "this new directory.")] = None,
-    plot: Annotated[Optional[Path], typer.Option(help="Write the run figure (needs "
+    plot: Annotated[Path | None, typer.Option(help="Write the run figure (needs "
                                                  "walker[plot]).")] = None,
 ) -> None:
     """Run one scenario headless (or with --gui) and check its success criteria."""
@@ -205,12 +205,12 @@ def _open_log(directory: Path):  # type: ignore[no-untyped-def]
 
 @app.command("battery")
 def battery(
-    scenarios: Annotated[Optional[list[str]], typer.Argument(
+    scenarios: Annotated[list[str] | None, typer.Argument(
         help="Scenarios to run (default: every thesis scenario).")] = None,
     seeds: Annotated[int, typer.Option(help="Seeds per scenario (randomised users).")] = 5,
     jobs: Annotated[int, typer.Option(help="Parallel processes.")] = 2,
-    params: Annotated[Optional[Path], typer.Option(help="Admittance params.yaml.")] = None,
-    config: Annotated[Optional[Path], typer.Option("--config", "-c")] = None,
+    params: Annotated[Path | None, typer.Option(help="Admittance params.yaml.")] = None,
+    config: Annotated[Path | None, typer.Option("--config", "-c")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object only.")] = False,
 ) -> None:
     """Run scenarios x seeds with randomised users; exit 1 if any run fails."""

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from typer.testing import CliRunner
-from walker.cli.app import app
 
+from walker.cli.app import app
 from walker.config import WalkerConfig, apply_params
 from walker.identification import ANGULAR_MOVEMENTS, LINEAR_MOVEMENTS
 from walker.recordings import write_csv

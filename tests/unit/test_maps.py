@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from walker.worlds import build_maps
 
 from walker.errors import MapError
 from walker.maps import OccupancyMap, load_map, save_map, shipped_map, shipped_map_names
 from walker.messages import Pose2D
+from walker.worlds import build_maps
 
 SHIPPED = ["crossroads", "doorway", "lab", "open_hall", "straight_wall", "t_junction"]
 
