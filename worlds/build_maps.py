@@ -76,6 +76,14 @@ LAB_PILLARS: tuple[Rect, ...] = (
     (14.0, 0.3, 14.4, 0.7),
 )
 
+# --- corridor_obstacles: a 3 m corridor with boxes against alternate walls (slalom).
+OBSTACLE_CORRIDOR: Rect = (0.0, -1.5, 16.0, 1.5)  # free 16 m x 3 m, centre line y = 0
+CORRIDOR_BOXES: tuple[Rect, ...] = (
+    (4.0, 0.1, 4.6, 1.5),  # 0.6 m x 1.4 m boxes, each leaving 1.6 m: the robot must weave
+    (8.0, -1.5, 8.6, -0.1),
+    (12.0, 0.1, 12.6, 1.5),
+)
+
 
 @dataclass(frozen=True)
 class Layout:
@@ -183,6 +191,10 @@ def lab() -> Layout:
     return Layout(free=(ex, opening, TEST_DRIVE_SPACE), obstacles=LAB_DESKS + LAB_PILLARS)
 
 
+def corridor_obstacles() -> Layout:
+    return Layout(free=(OBSTACLE_CORRIDOR,), obstacles=CORRIDOR_BOXES)
+
+
 MAPS: dict[str, Callable[[], Layout]] = {
     "open_hall": open_hall,
     "straight_wall": straight_wall,
@@ -190,6 +202,7 @@ MAPS: dict[str, Callable[[], Layout]] = {
     "crossroads": crossroads,
     "doorway": doorway,
     "lab": lab,
+    "corridor_obstacles": corridor_obstacles,
 }
 
 

@@ -22,6 +22,8 @@ EXPECTED = [
     ("crossroads", "-2.5,0,0", "observing"),
     ("doorway", "-1.0,0,0", "normal"),
     ("doorway", "-1.0,2.0,0", "assistive"),
+    ("corridor_obstacles", "1.0,0,0", "normal"),
+    ("corridor_obstacles", "6.5,0,0", "idle"),
     # omega_d = 0.1 gives phi_h = 0.12, which makes the near cluster at +0.22 rad the closer
     # one in the lab: assistive. Straight intention picks the far, straight opening: normal.
     ("lab", "3,2.5,0", "assistive"),

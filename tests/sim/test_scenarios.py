@@ -29,7 +29,7 @@ def test_the_shipped_set_is_complete():
     assert {f"{m}-{s}" for m in movements for s in ("slow", "medium", "fast")} <= names
     assert {"wall-diagonal", "wall-diagonal-torque", "t-junction-left", "t-junction-right",
             "near-wall", "crossroads-left", "crossroads-right", "crossroads-straight",
-            "doorway", "lab-run"} <= names
+            "doorway", "lab-run", "corridor-obstacles", "slip-patch"} <= names
     assert find_scenario("t-junction").name == "t-junction-left"
 
 
@@ -120,7 +120,7 @@ def test_near_wall_idle_then_turn_in_place():
 
 
 @pytest.mark.parametrize("name", ["crossroads-left", "crossroads-right", "crossroads-straight",
-                                  "doorway", "lab-run"])
+                                  "doorway", "lab-run", "corridor-obstacles"])
 def test_beyond_the_thesis(name):
     o = run(name).outcome
     assert o.success, o.failures
@@ -141,3 +141,16 @@ def test_free_space_movements(name):
     err = np.abs(tr["u_cmd"][moving] - np.clip(tr["u_d"][moving], -0.3, 1.0))
     assert np.percentile(err, 95) < 0.02
     assert math.isfinite(r.real_time_factor)
+
+
+def test_slip_patch_makes_odometry_drift_from_ground_truth():
+    r = run("slip-patch")
+    assert r.outcome.success, r.outcome.failures
+    tr = r.trace
+    on_patch = (tr["x"] > -2.0 - 0.2) & (tr["x"] < 0.5) & (np.abs(tr["v_true"]) > 0.1)
+    off_patch = (tr["x"] < -2.5) & (np.abs(tr["v_true"]) > 0.1)
+    err = np.abs(tr["v_odom"] - tr["v_true"]) + 0.243 * np.abs(tr["omega_odom"] - tr["omega_true"])
+    assert on_patch.any() and off_patch.any()
+    # On normal floor the encoders agree with the truth within their noise; on ice they do not.
+    assert np.median(err[off_patch]) < 0.01
+    assert err[on_patch].max() > 5 * np.median(err[off_patch])

@@ -15,7 +15,8 @@ from walker.maps import OccupancyMap, load_map, save_map, shipped_map, shipped_m
 from walker.messages import Pose2D
 from walker.worlds import build_maps
 
-SHIPPED = ["crossroads", "doorway", "lab", "open_hall", "straight_wall", "t_junction"]
+SHIPPED = ["corridor_obstacles", "crossroads", "doorway", "lab", "open_hall", "straight_wall",
+           "t_junction"]
 
 
 def write_pgm(path: Path, rows: list[list[int]], maxval: int = 255, ascii_: bool = False,
@@ -536,6 +537,11 @@ GEOMETRY = {
             ((3.5, 0.81), "free"), ((10.2, 4.5), "occ"), ((14.2, 0.5), "occ"),
             ((10.2, 3.0), "free"), ((18.19, 0.0), "free"), ((18.21, 0.0), "occ"),
             ((7.0, -1.49), "free"), ((7.0, 6.49), "free"), ((5.0, 5.5), "unknown")],
+    "corridor_obstacles": [((1.0, 0.0), "free"), ((1.0, 1.49), "free"), ((1.0, 1.51), "occ"),
+                           ((1.0, -1.51), "occ"), ((3.99, 0.5), "free"), ((4.01, 0.5), "occ"),
+                           ((4.3, 0.09), "free"), ((4.3, 0.11), "occ"), ((8.3, -0.11), "occ"),
+                           ((8.3, -0.09), "free"), ((12.3, 0.11), "occ"), ((15.99, 0.0), "free"),
+                           ((16.01, 0.0), "occ")],
 }
 
 

@@ -47,3 +47,28 @@ scenarios:
     goals:
       test_drive: {x_min: 10.0, y_min: 0.5, x_max: 16.0, y_max: 5.0}
     success: {exit: test_drive}
+
+  - name: corridor-obstacles
+    description: "3 m corridor with boxes against alternate walls: the user weaves, no collision"
+    map: corridor_obstacles
+    start: [1.0, 0.0, 0.0]
+    duration_s: 50.0
+    user:
+      kind: walker
+      speed_mps: 0.4
+      waypoint_radius_m: 0.6
+      waypoints: [[3.0, -0.75], [5.4, -0.75], [7.2, 0.75], [9.4, 0.75], [11.2, -0.75],
+                  [13.4, -0.75], [15.5, 0.0]]
+    goals:
+      far_end: {x_min: 14.0, y_min: -1.5, x_max: 16.0, y_max: 1.5}
+    success: {exit: far_end}
+
+  - name: slip-patch
+    description: "walk straight across an icy patch under the left wheel (thesis 5.1: left-wheel slip)"
+    map: open_hall
+    start: [-4.0, 0.0, 0.0]
+    duration_s: 14.0
+    patches: [{x_min: -2.0, y_min: 0.05, x_max: 0.5, y_max: 0.6, friction: 0.05}]
+    user:
+      script: [{start_s: 0.0, end_s: 10.0, force_n: 14.0}]
+    success: {min_distance_m: 3.0}
