@@ -77,3 +77,10 @@ def test_bundle_sampling_spacing():
     assert near.n_paths == 49
     steps = np.diff(b.arclength_m[48, : b.n_samples[48]])
     assert steps.max() <= 0.05 + 1e-12
+
+
+@given(st.floats(-1.5, 1.5), st.sampled_from([2.0, 4.0]))
+def test_scalar_curvature_matches_t20(phi, radius):
+    from walker.bundle import curvature
+
+    assert curvature(phi, radius) == pytest.approx(float(kappa_from_phi(phi, radius)), rel=1e-12)
