@@ -239,9 +239,10 @@ def battery(
     else:
         table = Table(title=f"battery: {len(chosen)} scenarios x {seeds} seeds "
                             f"({wall:.0f} s wall)")
-        for col in ("scenario", "success", "collisions", "min clearance (m)",
-                    "decision median / p90 (s)", "RTF"):
-            table.add_column(col, justify="right" if col != "scenario" else "left")
+        table.add_column("scenario", no_wrap=True, min_width=22)
+        for col in ("success", "collisions", "min clearance (m)", "decision median / p90 (s)",
+                    "RTF"):
+            table.add_column(col, justify="right")
         for r in rows:
             dec = ("-" if r.decision_time_median_s is None else
                    f"{r.decision_time_median_s:.2f} / {r.decision_time_p90_s:.2f}")
