@@ -269,7 +269,7 @@ def _expand_family(family: dict[str, Any], where: str) -> list[dict[str, Any]]:
 
 def load_scenario_file(path: Path | Any) -> list[Scenario]:
     """All scenarios of one YAML file (a single one, a `scenarios:` list or a `family:`)."""
-    data = read_yaml(path) if isinstance(path, Path) else _read_resource(path)
+    data = read_yaml(path, ScenarioError, "scenario file")
     where = str(getattr(path, "name", path))
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}: expected a mapping at the top level")
@@ -287,15 +287,6 @@ def load_scenario_file(path: Path | Any) -> list[Scenario]:
             raise ScenarioError(f"{where}: scenario {i} needs a 'name'")
         out.append(_scenario_from_dict(entry, f"{where}: {entry['name']}"))
     return out
-
-
-def _read_resource(resource: Any) -> Any:
-    import yaml
-
-    try:
-        return yaml.safe_load(resource.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{resource.name}: malformed YAML: {exc}") from None
 
 
 def builtin_scenarios() -> dict[str, Scenario]:

@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 import yaml
 
-from walker.errors import ConfigError
+from walker.errors import ConfigError, WalkerError
 
 
 def _positive(section: str, **values: float) -> None:
@@ -375,20 +375,29 @@ def build_dataclass(cls: type, data: Any, where: str) -> Any:
         raise ConfigError(f"{where.rstrip(':')}: {exc}") from None
 
 
-def read_yaml(path: str | Path) -> Any:
-    """Read a YAML file, turning every failure into a ConfigError naming the file."""
-    p = Path(path)
+def read_yaml(path: Any, error: type[WalkerError] = ConfigError, what: str = "") -> Any:
+    """Read a YAML file, turning every failure into `error` naming the file (and line).
+
+    Args:
+        path: a path, or a resource with `read_text` (importlib.resources).
+        error: the WalkerError subclass to raise (ConfigError, MapError, ScenarioError ...).
+        what: what the file is, for messages ("map YAML").
+    """
+    p = path if hasattr(path, "read_text") else Path(path)
+    label = f" {what}" if what else ""
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ConfigError(f"{p}: cannot read ({exc.strerror or exc})") from None
+        raise error(f"{p}: cannot read{label} ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise error(f"{p}:{label or ' file'} is not UTF-8 text") from None
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{p}: malformed YAML{at}: {problem}") from None
+        raise error(f"{p}: malformed YAML{at}: {problem}") from None
 
 
 def config_from_dict(data: Any, where: str = "config") -> WalkerConfig:

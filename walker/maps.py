@@ -36,6 +36,7 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
+from walker.config import read_yaml
 from walker.errors import MapError
 from walker.messages import Pose2D
 
@@ -211,19 +212,7 @@ def _is_number(value: Any) -> bool:
 
 
 def _read_yaml(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise MapError(f"{path}: cannot read map YAML ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise MapError(f"{path}: map YAML is not UTF-8 text") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise MapError(f"{path}: malformed YAML{at}: {problem}") from None
+    return read_yaml(path, MapError, "map YAML")
 
 
 @dataclass(frozen=True)
