@@ -7,10 +7,17 @@ bug and keeps its traceback.
 
 from __future__ import annotations
 
+import sys
+
 import typer
 from typer.core import TyperGroup
 
 from walker.errors import HardwareError, SimulationError, WalkerError
+
+# typer re-exports BadParameter but not its bases; find them through it, whichever click
+# (the package, or the copy recent typer vendors) is underneath.
+UsageError = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
+ClickException = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
 
 
 def error_exit(exc: WalkerError) -> int:
@@ -26,13 +33,32 @@ def error_exit(exc: WalkerError) -> int:
 
 
 class WalkerGroup(TyperGroup):
-    """Root group: turns a WalkerError anywhere below it into one line and an exit code."""
+    """Root group: a WalkerError anywhere below it, or a usage error, becomes one line on
+    stderr and exit code 2 (CONTRACTS.md), instead of a traceback or a boxed panel."""
 
     def invoke(self, ctx):  # type: ignore[no-untyped-def]
         try:
             return super().invoke(ctx)
         except WalkerError as exc:
             raise typer.Exit(error_exit(exc)) from None
+
+    def main(self, args=None, prog_name=None, complete_var=None,  # type: ignore[no-untyped-def]
+             standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except UsageError as exc:
+            where = exc.ctx.command_path if exc.ctx is not None else "walker"
+            print(f"error: {exc.format_message()} (see '{where} --help')", file=sys.stderr)
+            sys.exit(exc.exit_code)
+        except ClickException as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            print("aborted", file=sys.stderr)
+            sys.exit(130)
+        sys.exit(rv if isinstance(rv, int) else 0)
 
 
 app = typer.Typer(

@@ -54,6 +54,9 @@ def render(report: PlanReport, console: Console) -> None:
                             f"omega_cmd {report.command.omega_radps:+.3f} rad/s")
     head.add_row("alpha / beta", f"{report.angular.alpha:.2f} / {report.angular.beta:.0f}")
     head.add_row("damping", f"{report.damping_ns_per_m:.2f} N·s/m")
+    if report.plan.state == "idle":
+        head.add_row("note", "idle: from the next step this damping holds u_d near F/b, "
+                             "so the user can only turn in place")
     console.print(head)
     table = Table(title="clusters per level")
     for col in ("level R (m)", "paths", "free", "phi_C (deg)", "span (m)", "kappa (1/m)",
@@ -64,7 +67,8 @@ def render(report: PlanReport, console: Console) -> None:
             table.add_row(f"{lv.radius_m:g}", str(lv.n_paths), str(lv.n_free), "-", "-", "-", "-")
         for i, c in enumerate(lv.clusters):
             table.add_row(f"{lv.radius_m:g}" if i == 0 else "", str(lv.n_paths) if i == 0 else "",
-                          str(lv.n_free) if i == 0 else "", f"{math.degrees(c.phi_rad):+.1f}",
+                          str(lv.n_free) if i == 0 else "",
+                          f"{math.degrees(c.phi_rad) + 0.0:+.1f}",
                           f"{c.span_m:.2f}", f"{c.kappa:+.3f}",
                           f"{c.kappa_min:+.3f}..{c.kappa_max:+.3f}")
     console.print(table)
@@ -81,7 +85,8 @@ def plan(
                                            "rad/s (positive = left).")] = 0.0,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object only.")] = False,
     plot: Annotated[Path | None, typer.Option(help="Write a figure of the map, paths and "
-                                                 "clusters (needs walker[plot]).")] = None,
+                                                 "clusters (.png, .pdf, .svg; needs the plot "
+                                                 "extra).")] = None,
     config: Annotated[Path | None, typer.Option("--config", "-c",
                                                    help="Configuration YAML.")] = None,
 ) -> None:
@@ -89,6 +94,10 @@ def plan(
     for name, value in (("--u-d", u_d), ("--omega-d", omega_d)):
         if not math.isfinite(value):
             raise InputError(f"{name} must be finite, got {value}")
+    if plot is not None:
+        from walker.plotting import check_plot_path
+
+        check_plot_path(plot)
     report = plan_on_map(map_, parse_pose(pose), u_d, omega_d, load_config(config))
     if plot is not None:
         from walker.plotting import plot_plan

@@ -24,9 +24,10 @@ def record(
     seed: Annotated[int, typer.Option(help="Seed of starts, users and sensor noise.")] = 1,
 ) -> None:
     """Push the unmotorised rollator through the basic movements and write recordings."""
-    from walker.sim.record import TRAINING_MOVEMENTS, record_demos
+    from walker.sim.record import TRAINING_MOVEMENTS, check_record_options, record_demos
 
     chosen = tuple(movements) if movements else TRAINING_MOVEMENTS
+    check_record_options(out, chosen, reps, fmt)
     console = Console(stderr=True)
     with Progress(TextColumn("recording"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeRemainingColumn(), console=console) as progress:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
 from typing import Annotated
@@ -47,7 +48,12 @@ def sim_main(
     ctx: typer.Context,
     list_: Annotated[bool, typer.Option("--list", help="List the shipped scenarios.")] = False,
 ) -> None:
-    """Run scenarios: `walker sim SCENARIO`, `walker sim --list`, `walker sim battery`."""
+    """Run scenarios in PyBullet.
+
+    `walker sim SCENARIO [OPTIONS]` runs one (the same as `walker sim run SCENARIO`; see
+    `walker sim run --help`), `walker sim --list` lists them, `walker sim battery` runs many
+    with randomised users, `walker sim record` writes demonstrations for `walker identify`.
+    """
     if list_:
         from walker.sim.scenario import builtin_scenarios
 
@@ -130,8 +136,8 @@ def run(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object only.")] = False,
     log: Annotated[Path | None, typer.Option(help="Write the run as a ROS 2 MCAP bag in "
                                                 "this new directory.")] = None,
-    plot: Annotated[Path | None, typer.Option(help="Write the run figure (needs "
-                                                 "walker[plot]).")] = None,
+    plot: Annotated[Path | None, typer.Option(help="Write the run figure (.png, .pdf, .svg; "
+                                                 "needs the plot extra).")] = None,
 ) -> None:
     """Run one scenario headless (or with --gui) and check its success criteria."""
     from walker.sim.battery import randomised
@@ -142,6 +148,14 @@ def run(
         raise InputError(f"--duration must be > 0 s, got {duration}")
     if seed < 0:
         raise InputError(f"--seed must be >= 0, got {seed}")
+    if plot is not None:
+        from walker.plotting import check_plot_path
+
+        check_plot_path(plot)
+    if log is not None and log.exists():
+        raise InputError(f"--log {log}: already exists; choose a new folder for the run log")
+    if gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise InputError("--gui needs a display (DISPLAY is not set); run without --gui")
     sc = find_scenario(scenario)
     if duration is not None:
         sc = sc.with_duration(duration)
@@ -210,7 +224,8 @@ def battery(
     seeds: Annotated[int, typer.Option(help="Seeds per scenario (randomised users).")] = 5,
     jobs: Annotated[int, typer.Option(help="Parallel processes.")] = 2,
     params: Annotated[Path | None, typer.Option(help="Admittance params.yaml.")] = None,
-    config: Annotated[Path | None, typer.Option("--config", "-c")] = None,
+    config: Annotated[Path | None, typer.Option("--config", "-c",
+                                                help="Controller configuration YAML.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object only.")] = False,
 ) -> None:
     """Run scenarios x seeds with randomised users; exit 1 if any run fails."""

@@ -11,21 +11,26 @@ import sys as _sys
 
 
 def _import_pybullet_quietly() -> None:
-    """Import pybullet with its C-level start-up banner sent to stderr, not stdout.
+    """Import pybullet without its start-up banner.
 
-    PyBullet prints "pybullet build time: ..." with printf when it loads; `--json` promises
-    exactly one JSON object on stdout, so the banner must not land there.
+    PyBullet writes "pybullet build time: ..." from C when it loads; `--json` promises exactly
+    one JSON object on stdout and errors are one line on stderr, so the banner goes nowhere.
     """
     if "pybullet" in _sys.modules:
         return
     _sys.stdout.flush()
-    saved = _os.dup(1)
+    _sys.stderr.flush()
+    saved = (_os.dup(1), _os.dup(2))
+    devnull = _os.open(_os.devnull, _os.O_WRONLY)
     try:
-        _os.dup2(2, 1)
+        _os.dup2(devnull, 1)
+        _os.dup2(devnull, 2)
         import pybullet  # noqa: F401
     finally:
-        _os.dup2(saved, 1)
-        _os.close(saved)
+        _os.dup2(saved[0], 1)
+        _os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            _os.close(fd)
 
 
 _import_pybullet_quietly()

@@ -99,6 +99,23 @@ def to_recording(result: RunResult, movement: str, speed: str, path: Path) -> Re
     )
 
 
+def check_record_options(out_dir: Path, movements: Sequence[str], reps: int, fmt: str) -> None:
+    """Refuse bad options before any run: unknown movements, reps < 1, unknown format, or an
+    output folder that already holds files (new demonstrations must not mix with old ones)."""
+    if reps < 1:
+        raise InputError(f"--reps must be >= 1, got {reps}")
+    if fmt not in ("csv", "mcap"):
+        raise InputError(f"--format must be csv or mcap, got {fmt!r}")
+    for movement in movements:
+        if movement not in MOVEMENTS:
+            raise InputError(
+                f"unknown movement {movement!r}; expected one of {', '.join(MOVEMENTS)}"
+            )
+    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+        raise InputError(f"--out {out_dir}: already exists and is not an empty folder; "
+                         "choose a new one so old and new demonstrations do not mix")
+
+
 def record_demos(
     out_dir: Path,
     movements: Sequence[str] = TRAINING_MOVEMENTS,
@@ -108,10 +125,7 @@ def record_demos(
     on_done: Callable[[Path], None] | None = None,
 ) -> list[Path]:
     """Record movements x speeds x reps demonstrations into `out_dir`; returns the files."""
-    if reps < 1:
-        raise InputError(f"--reps must be >= 1, got {reps}")
-    if fmt not in ("csv", "mcap"):
-        raise InputError(f"--format must be csv or mcap, got {fmt!r}")
+    check_record_options(out_dir, movements, reps, fmt)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for movement in movements:

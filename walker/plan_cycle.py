@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from walker.config import WalkerConfig
+from walker.errors import InputError
 from walker.controller import Controller, PlanResult, velocity_limits
 from walker.maps import OccupancyMap, load_map, shipped_map
 from walker.messages import Command, LaserScan, Pose2D
@@ -85,6 +86,20 @@ def resolve_map(name_or_path: str | Path) -> Path:
     return shipped_map(str(name_or_path))
 
 
+def check_pose_on_map(occ_map: OccupancyMap, pose: Pose2D, path: Path | None = None) -> None:
+    """Refuse a pose off the map or inside an obstacle (a typo, not a situation to plan in)."""
+    rows, cols = occ_map.world_to_cell(pose.x_m, pose.y_m)
+    where = f"{path}: " if path is not None else ""
+    if not bool(occ_map.in_bounds(rows, cols)):
+        o = occ_map.origin
+        raise InputError(
+            f"{where}pose ({pose.x_m:g}, {pose.y_m:g}) is off the map, which covers x "
+            f"{o.x_m:g}..{o.x_m + occ_map.width_m:g} m, y {o.y_m:g}..{o.y_m + occ_map.height_m:g} m"
+        )
+    if bool(occ_map.occupied[rows, cols]):
+        raise InputError(f"{where}pose ({pose.x_m:g}, {pose.y_m:g}) is inside an obstacle")
+
+
 def plan_on_map(
     map_name_or_path: str | Path,
     pose: Pose2D,
@@ -96,6 +111,7 @@ def plan_on_map(
     config = config or WalkerConfig()
     path = resolve_map(map_name_or_path)
     occ_map = load_map(path)
+    check_pose_on_map(occ_map, pose, path)
     scan = cast_scan(occ_map, lidar_pose_in_map(pose, config.grid), config.lidar)
     controller = Controller(config)
     phi_h = config.k_max * omega_d

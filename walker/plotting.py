@@ -20,6 +20,24 @@ if TYPE_CHECKING:
 LEVEL_COLOURS = ("tab:orange", "tab:blue", "tab:purple", "tab:olive")
 
 
+PLOT_FORMATS = ("png", "pdf", "svg", "jpg", "jpeg", "eps", "ps", "tif", "tiff")
+
+
+def check_plot_path(path: str | Path) -> Path:
+    """Refuse, before any work, a figure path whose folder is missing or format unknown."""
+    out = Path(path)
+    ext = out.suffix.lower().lstrip(".")
+    if ext not in PLOT_FORMATS:
+        raise InputError(
+            f"--plot {out}: unknown figure format {out.suffix or '(none)'!r}; use one of "
+            + ", ".join("." + f for f in PLOT_FORMATS)
+        )
+    folder = out.parent if str(out.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError(f"--plot {out}: folder {folder} does not exist")
+    return out
+
+
 def pyplot() -> Any:
     """matplotlib.pyplot with a file-only backend, or a clear error naming the extra."""
     try:

@@ -111,3 +111,24 @@ def test_config_show_table_and_yaml():
 @pytest.mark.parametrize("pose", ["3,2.5,0", "12,2.5,0"])
 def test_lab_straight_intention_is_normal(pose):
     assert plan_json("--map", "lab", "--pose", pose, "--u-d", "0.4")["state"] == "normal"
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--pose", "100,0,0"], "is off the map"),
+    (["--pose", "10.1,0,0"], "is inside an obstacle"),
+    (["--pose", "0,0,0", "--plot", "/nonexistent/folder/x.png"], "does not exist"),
+    (["--pose", "0,0,0", "--plot", "plan.txt"], "unknown figure format"),
+    (["--pose", "0,0,0", "--u-d", "abc"], "Invalid value for '--u-d'"),
+])
+def test_plan_refuses_bad_poses_and_paths(args, needle):
+    result = runner.invoke(app, ["plan", "--map", "open_hall", *args])
+    assert result.exit_code == 2
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], result.stderr
+
+
+def test_unknown_command_is_one_line():
+    result = runner.invoke(app, ["bogus"])
+    assert result.exit_code == 2
+    assert result.stderr.strip().splitlines() == [
+        "error: No such command 'bogus'. (see 'walker --help')"]

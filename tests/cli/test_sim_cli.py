@@ -89,3 +89,24 @@ def test_battery_json_and_table():
     row = d["scenarios"][0]
     assert row["scenario"] == "wall-diagonal" and row["runs"] == 2 and row["success_rate"] == 1.0
     assert row["collisions"] == 0
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["near-wall", "--plot", "/nonexistent/x.png"], "does not exist"),
+    (["near-wall", "--gui"], "--gui needs a display"),
+    (["record", "--movements", "forwad"], "unknown movement 'forwad'"),
+    (["record", "--reps", "0"], "--reps must be >= 1"),
+])
+def test_refused_before_running(args, needle, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    r = invoke(*args)
+    assert r.exit_code == 2
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+
+
+def test_record_refuses_a_folder_with_files(tmp_path):
+    (tmp_path / "old.csv").write_text("t\n")
+    r = invoke("record", "--out", str(tmp_path))
+    assert r.exit_code == 2 and "not an empty folder" in r.stderr
