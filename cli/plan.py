@@ -77,7 +77,7 @@ def render(report: PlanReport, console: Console) -> None:
 def plan(
     map_: Annotated[str, typer.Option("--map", "-m", help="Map YAML path, or a shipped map name "
                                       "(open_hall, straight_wall, t_junction, crossroads, "
-                                      "doorway, lab).")],
+                                      "doorway, lab, corridor_obstacles).")],
     pose: Annotated[str, typer.Option(help="Robot pose in the map: X,Y,YAW (m, m, rad; or "
                                       "e.g. 45deg).")],
     u_d: Annotated[float, typer.Option("--u-d", help="Desired linear speed u_d, m/s.")] = 0.0,
