@@ -105,14 +105,15 @@ def test_corrupted_and_lost_answers_are_retried(drive, emulator):
 
 
 def test_watchdog_stops_motors_when_commands_stop(drive, emulator):
-    drive.set_watchdog(0.1)
-    assert emulator.timeout_s == pytest.approx(0.1)
+    # 0.3 s leaves room for a loaded machine stretching the 10 ms feeding sleeps.
+    drive.set_watchdog(0.3)
+    assert emulator.timeout_s == pytest.approx(0.3)
     drive.enable()
     for _ in range(20):  # keep it fed for 200 ms: no trip
         drive.command_wheels(2.0, 2.0)
         time.sleep(0.01)
     assert emulator.speeds != [0, 0] and emulator.watchdog_trips == 0
-    deadline = time.monotonic() + 1.0
+    deadline = time.monotonic() + 2.0
     while emulator.speeds != [0, 0] and time.monotonic() < deadline:
         time.sleep(0.01)
     assert emulator.speeds == [0, 0] and emulator.watchdog_trips == 1

@@ -1,0 +1,286 @@
+"""`walker run`: the controller in real time on the robot or on the simulator (SPEC 1, 11).
+
+`walker run --hardware --robot PROFILE` drives a real rollator through the robot profile's
+devices (`walker.runtime.hardware_io`); `--emulate` starts the protocol emulators of a source
+checkout in this process and uses `worlds/robots/emulated.yaml`, so the whole chain can be
+tried without hardware. Without `--hardware` the same loop runs the PyBullet rollator in real
+time with a scripted user walking ahead (`walker.runtime.sim_io`; PyBullet's GUI when a
+DISPLAY is set, unless `--headless`).
+
+Start-up asks the user to take their hands off the handles before the tare (hardware only);
+`--yes` skips the question, and without a terminal on stdin (CI) `--yes` is required. While it
+runs, a live table (stderr, on a terminal) shows the state, the desired velocities, the
+command, damping, F_h/tau_h, hands-on and the age of the sensor data; at the end a summary of
+the loop timing and the safety counters (stdout), or with `--json` exactly one JSON object.
+Ctrl-C and SIGTERM stop the robot and end the run normally (exit 0). Exit codes: 0 done, 2 bad
+input (profile, options), 3 runtime fault (a device lost or faulted, the simulation failed).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from walker.config import WalkerConfig, apply_params
+from walker.runtime.loop import ControlLoop, LoopResult, SafetyConfig
+
+
+def _fmt_ms(stats: Any) -> str:
+    if stats is None:
+        return "-"
+    return f"{stats.p50_ms:.3f} / {stats.p99_ms:.3f} / {stats.max_ms:.3f}"
+
+
+class LiveView:
+    """A rich renderable of the loop's newest cycle, redrawn by rich's own refresh thread so
+    the real-time thread only stores a status object."""
+
+    def __init__(self, loop: ControlLoop, title: str) -> None:
+        self.loop = loop
+        self.title = title
+
+    def __rich__(self) -> Any:
+        from rich.table import Table
+
+        table = Table(title=self.title, show_header=False, min_width=60)
+        table.add_column(style="cyan")
+        table.add_column()
+        s = self.loop.status
+        if s is None:
+            table.add_row("status", "starting: open devices, tare, arm")
+            return table
+        c = self.loop.counters
+
+        def age(x: float) -> str:
+            return "never" if math.isinf(x) else f"{x * 1e3:.0f} ms"
+
+        table.add_row("time", f"{s.t_s:.1f} s (cycle {s.cycle})")
+        table.add_row("state / mode", f"[bold]{s.state}[/] / {s.mode}")
+        table.add_row("u_d / omega_d", f"{s.u_d:+.3f} m/s / {s.omega_d:+.3f} rad/s")
+        table.add_row("command", f"{s.command.u_mps:+.3f} m/s / {s.command.omega_radps:+.3f} "
+                                 f"rad/s" + (f"  [yellow]({s.gate})[/]" if s.gate else ""))
+        table.add_row("damping", "-" if math.isnan(s.damping_ns_per_m)
+                      else f"{s.damping_ns_per_m:.2f} N·s/m")
+        table.add_row("F_h / tau_h", f"{s.force_n:+.2f} N / {s.torque_nm:+.2f} N·m")
+        table.add_row("hands on", "[green]yes[/]" if s.hands_on else "[red]no[/]")
+        table.add_row("F/T age / scan age", f"{age(s.ft_age_s)} / {age(s.lidar_age_s)}")
+        table.add_row("stale F/T / lidar", f"{c.ft_stale_events} / {c.lidar_stale_events}")
+        table.add_row("dropped NaN / over-range", f"{c.ft_dropped_nan} / "
+                                                  f"{c.ft_dropped_over_range}")
+        return table
+
+
+def render_summary(result: LoopResult, title: str, log: Path | None, console: Any) -> None:
+    """The end-of-run tables: timing, safety counters, what the controller did."""
+    from rich.table import Table
+
+    t = Table(title=title, show_header=False)
+    t.add_column(style="cyan")
+    t.add_column()
+    reason = result.stop_reason if result.fault is None else \
+        f"[bold red]fault[/]: {_escape(result.fault)}"
+    t.add_row("stopped by", reason)
+    t.add_row("duration / cycles", f"{result.duration_s:.2f} s / {result.cycles} at "
+                                   f"{result.rate_hz:g} Hz")
+    t.add_row("period p50 / p99 / max", _fmt_ms(result.period) + " ms")
+    t.add_row("jitter p50 / p99 / max", _fmt_ms(result.jitter) + " ms")
+    t.add_row("work p50 / p99 / max", _fmt_ms(result.work) + " ms")
+    t.add_row("F/T frame -> command", _fmt_ms(result.latency) + " ms")
+    t.add_row("overruns", str(result.overruns))
+    s = result.safety
+    t.add_row("F/T dropped NaN / over-range", f"{s.ft_dropped_nan} / {s.ft_dropped_over_range}")
+    t.add_row("F/T stale events (cycles)", f"{s.ft_stale_events} ({s.ft_stale_cycles})")
+    t.add_row("lidar stale events (cycles)", f"{s.lidar_stale_events} ({s.lidar_stale_cycles})")
+    t.add_row("hands-off stops", str(s.hands_off_stops))
+    t.add_row("safety stops", str(s.safety_stops))
+    if s.input_errors or s.log_errors:
+        t.add_row("input / log errors", f"{s.input_errors} / {s.log_errors}")
+    t.add_row("states", " -> ".join(result.states_visited) or "-")
+    t.add_row("u_cmd min..max", f"{result.min_u_cmd_mps:+.3f}..{result.max_u_cmd_mps:+.3f} m/s")
+    t.add_row("|omega_cmd| max", f"{result.max_abs_omega_cmd_radps:.3f} rad/s")
+    t.add_row("shutdown", ", ".join(result.shutdown))
+    if log is not None:
+        t.add_row("log", f"{_escape(str(log))} "
+                         f"({sum(result.log_counts.values())} messages)")
+    console.print(t)
+
+
+def _escape(text: str) -> str:
+    from rich.markup import escape
+
+    return escape(text)
+
+
+def _confirm_hands_off(flag: dict[str, bool]) -> None:
+    from rich.console import Console
+
+    Console(stderr=True).print("[bold]Take your hands off both handles[/] (tare), then press "
+                               "Enter; Ctrl-C aborts.")
+    flag["prompting"] = True
+    try:
+        sys.stdin.readline()
+    finally:
+        flag["prompting"] = False
+
+
+def run_command(
+    hardware: Annotated[bool, typer.Option("--hardware", help="Drive the real robot of "
+                                           "--robot (default: the simulator).")] = False,
+    robot: Annotated[str | None, typer.Option("--robot", help="Robot profile YAML, or a "
+                                              "shipped one (iwalk, emulated).")] = None,
+    emulate: Annotated[bool, typer.Option("--emulate", help="With --hardware: start the "
+                                          "protocol emulators of a source checkout and use "
+                                          "emulated.yaml.")] = False,
+    params: Annotated[Path | None, typer.Option("--params", help="Admittance params.yaml "
+                                                "(walker identify --out).")] = None,
+    log: Annotated[Path | None, typer.Option("--log", help="Write a run log (ROS 2 bag, "
+                                             "MCAP) into this new folder.")] = None,
+    overwrite_log: Annotated[bool, typer.Option("--overwrite-log", help="Replace an existing "
+                                                "run log folder.")] = False,
+    duration: Annotated[float | None, typer.Option("--duration", help="Stop after this many "
+                                                   "seconds (default: until Ctrl-C).")] = None,
+    yes: Annotated[bool, typer.Option("--yes", "-y", help="Do not ask for hands off before "
+                                      "the tare (needed without a terminal).")] = False,
+    headless: Annotated[bool, typer.Option("--headless", help="Simulator: no GUI even when "
+                                           "a DISPLAY is set.")] = False,
+    map_name: Annotated[str, typer.Option("--map", help="Simulator: shipped map name or map "
+                                          "YAML.")] = "open_hall",
+    seed: Annotated[int, typer.Option("--seed", help="Simulator: noise seed.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout, "
+                                          "nothing else.")] = False,
+) -> None:
+    """Run the controller in real time on the robot (--hardware) or on the simulator."""
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise typer.BadParameter("must be a positive number of seconds", param_hint="--duration")
+    if emulate and not hardware:
+        raise typer.BadParameter("--emulate needs --hardware", param_hint="--emulate")
+    if robot is not None and not hardware:
+        raise typer.BadParameter("--robot needs --hardware (the simulator has its own robot)",
+                                 param_hint="--robot")
+    if hardware and robot is None and not emulate:
+        raise typer.BadParameter("--hardware needs --robot PROFILE (or --emulate)",
+                                 param_hint="--robot")
+    if hardware and not yes and not sys.stdin.isatty():
+        raise typer.BadParameter("the tare needs the hands off the handles: confirm it on a "
+                                 "terminal, or pass --yes when nobody touches them (e.g. in CI)",
+                                 param_hint="--yes")
+    from rich.console import Console
+
+    err = Console(stderr=True, highlight=False, soft_wrap=True)
+    config = WalkerConfig()
+    if params is not None:
+        config = apply_params(config, params)
+
+    emulated: Any = None
+    try:
+        if hardware:
+            from walker.runtime.hardware_io import HardwareIO
+            from walker.runtime.profile import load_profile
+
+            env: dict[str, str] = dict(os.environ)
+            if emulate:
+                from walker.runtime.emulation import EmulatedRobot
+
+                emulated = EmulatedRobot(lifetime_s=(duration or 24 * 3600.0) + 60.0).start()
+                env.update(emulated.environment())
+            profile = load_profile(robot or "emulated", env=env)
+            config = profile.controller_config(config)
+            io: Any = HardwareIO(profile)
+            safety = profile.safety
+            title = f"walker run: {profile.name}"
+            if emulate:
+                title += " (emulators in this process)"
+        else:
+            from walker.runtime.sim_io import SimIO
+
+            gui = bool(os.environ.get("DISPLAY")) and not headless
+            io = SimIO(map_name=map_name, gui=gui, seed=seed)
+            safety = SafetyConfig()
+            title = f"walker run: simulator ({map_name})"
+        result = _run(io, config, safety, log, overwrite_log, duration, yes or not hardware,
+                      emulated, title, as_json, err)
+    finally:
+        if emulated is not None:
+            emulated.stop()
+
+    data = {"mode": "hardware" if hardware else "sim",
+            "robot": (robot or "emulated") if hardware else None,
+            "emulated": bool(emulate), "log": str(log) if log is not None else None,
+            **result.to_json()}
+    if not hardware:
+        data["sim"] = {"map": map_name, "seed": seed, "slip_s": io.slip_s,
+                       "physics_rate": io.real_time_factor()}
+    if as_json:
+        typer.echo(json.dumps(data, allow_nan=False))
+    else:
+        render_summary(result, title, log, Console())
+    if result.stop_reason == "fault":
+        err.print(f"[bold red]error:[/] {_escape(result.fault or 'fault')}")
+        raise typer.Exit(3)
+
+
+def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | None,
+         overwrite: bool, duration: float | None, yes: bool, emulated: Any, title: str,
+         as_json: bool, err: Any) -> LoopResult:
+    from walker.controller import Controller
+
+    run_log = None
+    if log_dir is not None:
+        from walker.runlog import RunLog
+
+        run_log = RunLog(log_dir, overwrite=overwrite)
+    live: Any = None
+
+    def on_armed() -> None:
+        nonlocal live
+        if emulated is not None:
+            emulated.start_user()
+        if not as_json and err.is_terminal:
+            from rich.live import Live
+
+            live = Live(LiveView(loop, title), console=err, refresh_per_second=5,
+                        transient=True)
+            live.start()
+
+    loop = ControlLoop(io, Controller(config), safety=safety, limits=config.limits, log=run_log,
+                       on_armed=on_armed)
+    stop = threading.Event()
+    flag = {"prompting": False}
+
+    def on_signal(signum: int, frame: Any) -> None:
+        stop.set()
+        if flag["prompting"]:
+            raise KeyboardInterrupt  # leave the prompt; nothing is powered yet
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = {}
+    if main:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, on_signal)
+    try:
+        confirm = None if yes else (lambda: _confirm_hands_off(flag))
+        try:
+            return loop.run(duration, stop=stop, confirm_tare=confirm)
+        except KeyboardInterrupt:
+            err.print("aborted before the drives were enabled")
+            raise typer.Exit(1) from None
+    finally:
+        if live is not None:
+            live.stop()
+        if run_log is not None:
+            run_log.close()  # the loop closed it already unless start-up failed
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def register(app: typer.Typer) -> None:
+    """Add `walker run` to the root app (picked up by `walker.cli.app`)."""
+    app.command("run")(run_command)

@@ -1,0 +1,117 @@
+"""Robot profiles (walker.runtime.profile) and the handle axis mapping (runtime.hardware_io)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from walker.errors import ConfigError, WalkerError
+from walker.messages import Wrench
+from walker.runtime import emulation
+from walker.runtime.hardware_io import axis_permutation, canonical_wrench
+from walker.runtime.profile import (
+    HandleSensor,
+    load_profile,
+    profile_from_dict,
+    shipped_profile_names,
+    substitute_env,
+)
+
+pytestmark = pytest.mark.timeout(60)
+
+EMULATED_ENV = {"WALKER_FT_LEFT_PORT": "/dev/pts/7", "WALKER_FT_RIGHT_PORT": "/dev/pts/8",
+                "WALKER_LIDAR_PORT": "40123", "WALKER_DRIVE_PORT": "/dev/pts/9"}
+
+
+def test_shipped_profiles_load():
+    assert {"iwalk", "emulated"} <= set(shipped_profile_names())
+    iwalk = load_profile("iwalk", env={})
+    assert iwalk.drive.backend == "cia402" and iwalk.drive.cia402.channel == "can0"
+    assert iwalk.ft.left.port == "/dev/ttyUSB0"  # the ${VAR:-fallback}
+    assert (iwalk.safety.ft_stale_s, iwalk.safety.lidar_stale_s) == (0.030, 0.150)
+    emulated = load_profile("worlds/robots/emulated.yaml", env=EMULATED_ENV)
+    assert emulated.lidar.port == 40123 and isinstance(emulated.lidar.port, int)
+    assert emulated.lidar.host == "127.0.0.1"
+    assert emulated.drive.roboclaw.port == "/dev/pts/9" and emulated.drive.roboclaw.address == 128
+
+
+def test_controller_config_takes_geometry_mounting_and_limits():
+    profile = profile_from_dict({"geometry": {"handle_offset_m": 0.3},
+                                 "lidar": {"x_m": 0.5, "yaw_rad": 0.1},
+                                 "limits": {"u_max_mps": 0.8, "accel_max_mps2": 1.0},
+                                 "ft": {"left": {"port": "a", "push_axis": "fx",
+                                                 "push_sign": -1}, "right": {"port": "b"}}})
+    cfg = profile.controller_config()
+    assert (cfg.wrench.push_axis, cfg.wrench.grip_axis, cfg.wrench.push_sign) == ("fz", "fy", 1)
+    assert cfg.wrench.handle_offset_m == 0.3
+    assert (cfg.grid.lidar_x_m, cfg.grid.lidar_yaw_rad) == (0.5, 0.1)
+    assert (cfg.limits.u_max_mps, cfg.limits.accel_max_mps2) == (0.8, 1.0)
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"safety": {"ft_stale": 0.03}}, r"unknown key 'ft_stale'; did you mean 'ft_stale_s'\?"),
+    ({"drive": {"backend": "canopen"}}, r"drive.backend: expected one of 'cia402', 'roboclaw'"),
+    ({"ft": {"left": {"port": "a", "push_axis": "fw"}, "right": {"port": "b"}}},
+     "push_axis must be one of"),
+    ({"ft": {"left": {"port": "a", "grip_axis": "fz"}, "right": {"port": "b"}}},
+     "push_axis and grip_axis must differ"),
+    ({"ft": {"backend": "bota"}}, "left.bota_config is required with backend 'bota'"),
+    ({"safety": {"watchdog_s": 0}}, "safety.watchdog_s must be a positive number"),
+    ({"geometry": {"track_m": "wide"}}, r"geometry.track_m: expected float"),
+    ({"lidar": {"port": "${NOPE}"}}, r"robot.yaml: lidar.port: environment variable NOPE"),
+])
+def test_bad_profiles_are_refused_naming_the_key(data, message):
+    with pytest.raises(ConfigError, match=message):
+        profile_from_dict(data, "robot.yaml:", env={})
+
+
+def test_env_substitution():
+    env = {"A": "12", "B": "x"}
+    assert substitute_env({"p": "${A}", "q": "${B}/${A}", "r": "${C:-7.5}", "s": "${C:-}",
+                           "t": ["${B}"], "u": 3}, env) == \
+        {"p": 12, "q": "x/12", "r": 7.5, "s": "", "t": ["x"], "u": 3}
+    with pytest.raises(ConfigError, match=r"f.yaml: a.b: environment variable C is not set"):
+        substitute_env({"a": {"b": "${C}"}}, env, "f.yaml:")
+
+
+def test_unknown_profile_name():
+    with pytest.raises(ConfigError, match="no such robot profile file"):
+        load_profile("nope")
+
+
+@pytest.mark.parametrize("handle, raw, expected", [
+    (HandleSensor(), ((1, 2, 3), (4, 5, 6)), ((1, 2, 3), (4, 5, 6))),  # identity
+    # Mounted with push on -X and grip on +Z: push moves to fz, grip to fy, the rest in order.
+    (HandleSensor(push_axis="fx", push_sign=-1, grip_axis="fz"),
+     ((1, 2, 3), (4, 5, 6)), ((2, 3, -1), (4, 5, 6))),
+    (HandleSensor(push_axis="tz", grip_axis="fy", grip_sign=-1),
+     ((1, 2, 3), (4, 5, 6)), ((1, -2, 6), (3, 4, 5))),
+])
+def test_canonical_wrench_moves_push_to_fz_and_grip_to_fy(handle, raw, expected):
+    w = canonical_wrench(Wrench(1.5, *raw), axis_permutation(handle))
+    assert (w.stamp_s, w.force_n, w.torque_nm) == (1.5, *expected)
+
+
+def test_emulation_needs_a_source_checkout(monkeypatch, tmp_path):
+    monkeypatch.setattr(emulation, "emulators_folder", lambda: tmp_path / "missing")
+    monkeypatch.delitem(sys.modules, "walker.runtime._emulators", raising=False)
+    with pytest.raises(WalkerError, match="--emulate needs the protocol emulators of a source "
+                                          "checkout"):
+        emulation.load_emulator("sensone")
+
+
+def test_runtime_imports_no_device_ui_or_physics_library():
+    code = (
+        "import sys\n"
+        "import walker.runtime, walker.runtime.loop, walker.runtime.profile\n"
+        "import walker.runtime.robot_io, walker.runtime.hardware_io, walker.runtime.sim_io\n"
+        "import walker.runtime.emulation, walker.runlog\n"
+        "bad = ('serial', 'can', 'canopen', 'bota_driver', 'rclpy', 'pybullet', 'rich',\n"
+        "       'typer', 'rosbags')\n"
+        "print(sorted(m for m in bad if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=50, check=True)
+    assert out.stdout.strip() == "[]"
