@@ -27,7 +27,8 @@ CASES = {
 
 def bench(name: str, pose: Pose2D, cycles: int, cfg: WalkerConfig) -> np.ndarray:
     occ = load_map(shipped_map(name))
-    base = cast_scan(occ, lidar_pose_in_map(pose, cfg.grid), cfg.lidar, rng=np.random.default_rng(1))
+    base = cast_scan(occ, lidar_pose_in_map(pose, cfg.grid), cfg.lidar,
+                     rng=np.random.default_rng(1))
     # Distinct stamps so every step is a planning cycle, as at the lidar rate.
     scans = [dataclasses.replace(base, stamp_s=i * 0.025) for i in range(cycles)]
     c = Controller(cfg)

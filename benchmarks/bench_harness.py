@@ -64,10 +64,12 @@ def main() -> None:
     wall, sim = min(runs)
     bare = min(bare_time(args.scenario, sim) for _ in range(args.repeat))
     print(f"scenario {args.scenario}: {sim:.1f} s simulated")
-    print(f"harness (closed loop, full lidar): {wall:.2f} s wall, real-time factor {sim / wall:.1f}")
+    print(f"harness (closed loop, full lidar): {wall:.2f} s wall, "
+          f"real-time factor {sim / wall:.1f}")
     print(f"bare engine (same steps and ray batches): {bare:.2f} s wall, "
           f"real-time factor {sim / bare:.1f}")
-    print(f"harness / bare engine time: {wall / bare:.2f} (overhead {100 * (wall / bare - 1):.0f} %)")
+    print(f"harness / bare engine time: {wall / bare:.2f} "
+          f"(overhead {100 * (wall / bare - 1):.0f} %)")
 
 
 if __name__ == "__main__":

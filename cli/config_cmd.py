@@ -40,5 +40,6 @@ def show(
     table.add_column("value", justify="right", style="green")
     for section, values in data.items():
         for i, (key, value) in enumerate(values.items()):
-            table.add_row(section if i == 0 else "", key, repr(value) if isinstance(value, str) else str(value))
+            shown = repr(value) if isinstance(value, str) else str(value)
+            table.add_row(section if i == 0 else "", key, shown)
     Console().print(table)

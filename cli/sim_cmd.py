@@ -111,7 +111,8 @@ def summary_table(d: dict) -> Table:  # type: ignore[type-arg]
         ("decision", "-" if d["decision"] is None else
          f"{d['decision']['branch']} after {d['decision']['time_s']:.2f} s of observing"),
         ("exit", d["exit"] or "-"),
-        ("distance / net turn", f"{d['distance_m']:.2f} m / {math.degrees(d['net_yaw_rad']):+.0f}°"),
+        ("distance / net turn",
+         f"{d['distance_m']:.2f} m / {math.degrees(d['net_yaw_rad']):+.0f}°"),
     ]
     if d["fault"]:
         rows.append(("fault", d["fault"]))
@@ -124,10 +125,12 @@ def summary_table(d: dict) -> Table:  # type: ignore[type-arg]
 
 @app.command("run")
 def run(
-    scenario: Annotated[str, typer.Argument(help="Scenario name (walker sim --list) or YAML file.")],
+    scenario: Annotated[str, typer.Argument(
+        help="Scenario name (walker sim --list) or YAML file.")],
     seed: Annotated[int, typer.Option(help="Seed of sensor noise and user; 0 keeps the "
                                       "scenario's scripted user, others randomise it.")] = 0,
-    gui: Annotated[bool, typer.Option(help="Open the PyBullet window and draw the clusters.")] = False,
+    gui: Annotated[bool, typer.Option(
+        help="Open the PyBullet window and draw the clusters.")] = False,
     params: Annotated[Path | None, typer.Option(help="Admittance params.yaml "
                                                    "(walker identify --out).")] = None,
     config: Annotated[Path | None, typer.Option("--config", "-c",

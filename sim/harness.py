@@ -313,7 +313,7 @@ class _Loop:
             float(record.inputs.hands_on), float(record.decided),
             left.force_n[2], right.force_n[2],
         )
-        for k, v in zip(TRACE_FIELDS, row):
+        for k, v in zip(TRACE_FIELDS, row, strict=False):
             self.trace[k].append(v)
         if self.decision is None and record.decided and record.selected is not None:
             self.decision = {
@@ -439,7 +439,7 @@ class _GuiDrawer:
                          for x, y in pts]
                 width = 5 if record.selected is not None and cl.phi_rad == record.selected.phi_rad \
                     and cl.level_radius_m == record.selected.level_radius_m else 2
-                for a, b in zip(world, world[1:]):
+                for a, b in zip(world, world[1:], strict=False):
                     self._items.append(p.addUserDebugLine(
                         a, b, self.COLOURS[li % 2], lineWidth=width, physicsClientId=self._cid))
         del controller

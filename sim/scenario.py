@@ -35,7 +35,8 @@ class ForceSegment:
 
     def __post_init__(self) -> None:
         if not self.end_s > self.start_s:
-            raise ConfigError(f"segment end_s must be after start_s, got {self.start_s}..{self.end_s}")
+            raise ConfigError(
+                f"segment end_s must be after start_s, got {self.start_s}..{self.end_s}")
         if self.ramp_s < 0 or 2 * self.ramp_s > self.end_s - self.start_s + 1e-9:
             raise ConfigError(
                 f"segment ramp_s must be >= 0 and fit twice in the segment, got {self.ramp_s}"
@@ -182,7 +183,8 @@ class Scenario:
             raise ConfigError(f"duration_s must be > 0, got {self.duration_s!r}")
         if self.success.exit is not None and self.success.exit not in self.goals:
             raise ConfigError(
-                f"success.exit {self.success.exit!r} is not a goal (goals: {', '.join(self.goals) or 'none'})"
+                f"success.exit {self.success.exit!r} is not a goal "
+                f"(goals: {', '.join(self.goals) or 'none'})"
             )
 
     @property

@@ -84,7 +84,9 @@ class SimUser:
         s = self.spec
         return t_s >= s.grip_at_s and (s.release_at_s is None or t_s < s.release_at_s)
 
-    def intent(self, t_s: float, pose: tuple[float, float, float], speed_mps: float) -> tuple[float, float]:
+    def intent(
+        self, t_s: float, pose: tuple[float, float, float], speed_mps: float
+    ) -> tuple[float, float]:
         """Total (force, torque) the user wants to apply; overridden by the behaviours."""
         raise NotImplementedError
 

@@ -129,7 +129,7 @@ def make_bundle(
     n_max = int(n_samples.max())
     points = np.empty((n_paths, n_max, 2))
     arclength = np.empty((n_paths, n_max))
-    for i, (phi, length, n) in enumerate(zip(phis, lengths, n_samples)):
+    for i, (phi, length, n) in enumerate(zip(phis, lengths, n_samples, strict=False)):
         s = np.minimum(np.arange(n_max) * sample_step_m, length)
         s[n - 1 :] = length
         arclength[i] = s

@@ -29,7 +29,7 @@ def group_free_paths(free: NDArray[np.bool_], c_sep: int) -> list[tuple[int, int
     breaks = np.flatnonzero(np.diff(idx) > c_sep)
     starts = np.concatenate(([0], breaks + 1))
     ends = np.concatenate((breaks, [idx.size - 1]))
-    return [(int(idx[s]), int(idx[e])) for s, e in zip(starts, ends)]
+    return [(int(idx[s]), int(idx[e])) for s, e in zip(starts, ends, strict=False)]
 
 
 def find_clusters(

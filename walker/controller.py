@@ -153,9 +153,10 @@ class Controller:
             )
             levels = tuple(
                 LevelResult(lv.radius_m, lv.phis_rad, lv.reach_m, lv.free, g)
-                for lv, g in zip(levels, outcome.groups)
+                for lv, g in zip(levels, outcome.groups, strict=False)
             )
-            chosen, decided, decision_time = outcome.selected, outcome.decided, outcome.decision_time_s
+            chosen, decided = outcome.selected, outcome.decided
+            decision_time = outcome.decision_time_s
         elif self.voter.active:
             self.voter.reset()
         self._yaw_since_plan = 0.0

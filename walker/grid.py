@@ -70,7 +70,9 @@ class GridGeometry:
     def resolution_m(self) -> float:
         return self.config.resolution_m
 
-    def cell_index(self, points_m: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    def cell_index(
+        self, points_m: NDArray[np.float64]
+    ) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         """Flat cell index of robot-frame points (n, 2) and whether each lies in the grid."""
         res = self.config.resolution_m
         col = np.floor((points_m[:, 0] - self.x0_m) / res).astype(np.int64)
@@ -122,7 +124,8 @@ def _first_hit_table(cell_tree: cKDTree, bundle: PathBundle, radius_m: float) ->
     pairs = cell_tree.sparse_distance_matrix(sample_tree, radius_m + 1e-9, output_type="ndarray")
     table = np.full((cell_tree.n, n_paths), _NO_HIT, dtype=np.int16)
     # Keep, for every (cell, path), the smallest sample index: the path's first hit.
-    np.minimum.at(table, (pairs["i"], path_idx[pairs["j"]]), sample_idx[pairs["j"]].astype(np.int16))
+    np.minimum.at(table, (pairs["i"], path_idx[pairs["j"]]),
+                  sample_idx[pairs["j"]].astype(np.int16))
     return table
 
 

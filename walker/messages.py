@@ -35,7 +35,8 @@ class Wrench:
         try:
             group, idx = name[0], "xyz".index(name[1])
         except (IndexError, ValueError):
-            raise InputError(f"unknown wrench axis {name!r}; expected one of fx fy fz tx ty tz") from None
+            raise InputError(
+                f"unknown wrench axis {name!r}; expected one of fx fy fz tx ty tz") from None
         if group == "f":
             return self.force_n[idx]
         if group == "t":
@@ -105,7 +106,8 @@ class LaserScan:
             InputError: when len(ranges) differs from
                 round((angle_max - angle_min) / angle_increment) + 1.
         """
-        if not (math.isfinite(angle_max) and math.isfinite(angle_increment) and angle_increment > 0):
+        if not (math.isfinite(angle_max) and math.isfinite(angle_increment)
+                and angle_increment > 0):
             raise InputError(
                 f"scan angle_max/angle_increment must be finite and > 0, got "
                 f"{angle_max}, {angle_increment}"

@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import Any
 
 from walker.config import WalkerConfig
-from walker.errors import InputError
 from walker.controller import Controller, PlanResult, velocity_limits
+from walker.errors import InputError
 from walker.maps import OccupancyMap, load_map, shipped_map
 from walker.messages import Command, LaserScan, Pose2D
 from walker.raycast import cast_scan, lidar_pose_in_map

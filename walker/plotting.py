@@ -73,7 +73,7 @@ def draw_map(ax: Any, occ_map: Any) -> None:
 def draw_cluster_paths(ax: Any, plan: Any, pose: Any) -> None:
     """Sampled paths cut at their first collision, coloured by level; cluster paths bold."""
     bundles = plan.grid.geometry.bundles
-    for li, (bundle, level) in enumerate(zip(bundles, plan.levels)):
+    for li, (bundle, level) in enumerate(zip(bundles, plan.levels, strict=False)):
         colour = LEVEL_COLOURS[li % len(LEVEL_COLOURS)]
         for p in range(bundle.n_paths):
             n = int(bundle.n_samples[p])
@@ -86,7 +86,8 @@ def draw_cluster_paths(ax: Any, plan: Any, pose: Any) -> None:
             pts = to_map(path_points(c.phi_rad, c.level_radius_m, s),
                          pose.x_m, pose.y_m, pose.yaw_rad)
             ax.plot(pts[:, 0], pts[:, 1], color=colour, lw=2.2,
-                    label=f"cluster R={c.level_radius_m:g} m, phi={math.degrees(c.phi_rad):+.0f} deg")
+                    label=f"cluster R={c.level_radius_m:g} m, "
+                          f"phi={math.degrees(c.phi_rad):+.0f} deg")
 
 
 def draw_robot(ax: Any, pose: Any, length: float = 0.5) -> None:

@@ -106,7 +106,9 @@ class ClusterVoter:
     def active(self) -> bool:
         return self._start_s is not None
 
-    def _track(self, groups: tuple[tuple[Cluster, ...], ...], turned_rad: float) -> list[list[Cluster]]:
+    def _track(
+        self, groups: tuple[tuple[Cluster, ...], ...], turned_rad: float
+    ) -> list[list[Cluster]]:
         """Give each new cluster the id and votes of the track it continues (nearest by angle)."""
         tol = self._cfg.track_tolerance_rad
         tracked: list[list[Cluster]] = []

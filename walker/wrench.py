@@ -45,7 +45,8 @@ Resolution (where SPEC 2 and thesis 5.1.2 leave room; these are the choices impl
    implementation.
 4. A handle becomes ENGAGED when its grip channel departs from rest (SPEC 2 Resolution:
    hands-on comes from the grip axis), so a push on a handle nobody holds (a bump, a bag hung
-   on it) never moves the robot. ENGAGED is the hands-on signal of the handle. It returns to AT_REST only when both channels are at rest *relative to the static bias*
+   on it) never moves the robot. ENGAGED is the hands-on signal of the handle. It returns to
+   AT_REST only when both channels are at rest *relative to the static bias*
    (unloaded), which needs a full deviation buffer of rest (`n_deviations` samples, 0.8 s by
    default). The bias then goes back to the static bias.
 5. A wrench with a non-finite value in any of its six axes raises `InputError`, even in the axes

@@ -24,7 +24,8 @@ def test_record_then_identify_recovers_the_passive_dynamics(tmp_path):
     d = json.loads(r.stdout)
     truth = sensed_dynamics()
     assert d["linear"]["mass_kg"] == pytest.approx(truth["mass_kg"], rel=0.05)
-    assert d["linear"]["damping_ns_per_m"] == pytest.approx(truth["linear_damping_ns_per_m"], rel=0.05)
+    assert d["linear"]["damping_ns_per_m"] == pytest.approx(
+        truth["linear_damping_ns_per_m"], rel=0.05)
     assert d["angular"]["inertia_kgm2"] == pytest.approx(truth["inertia_kgm2"], rel=0.05)
     assert d["angular"]["damping_nms"] == pytest.approx(truth["angular_damping_nms"], rel=0.05)
     # The parameters drive the simulator: the run uses them (damping only changes the feel).

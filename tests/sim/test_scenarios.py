@@ -41,7 +41,7 @@ def test_contract(name):
     assert d["scenario"] == name and d["seed"] == 3
     assert d["sim_time_s"] == pytest.approx(2.0, abs=1 / 240)
     assert d["states_visited"] and all(
-        a != b for a, b in zip(d["states_visited"], d["states_visited"][1:]))
+        a != b for a, b in zip(d["states_visited"], d["states_visited"][1:], strict=False))
     assert set(d["time_in_state_s"]) == set(d["states_visited"])
     assert sum(d["time_in_state_s"].values()) == pytest.approx(2.0 - 0.3, abs=0.03)
     assert d["collisions"] == 0

@@ -49,10 +49,10 @@ def test_groups_partition_the_free_paths(bits, c_sep):
         assert free[first] and free[last]
         covered.extend(members)
         # inside a group no gap between consecutive free paths exceeds c_sep
-        assert all(b - a <= c_sep for a, b in zip(members, members[1:]))
+        assert all(b - a <= c_sep for a, b in zip(members, members[1:], strict=False))
     assert covered == list(np.flatnonzero(free))
     # consecutive groups are separated by more than c_sep
-    assert all(g2[0] - g1[1] > c_sep for g1, g2 in zip(groups, groups[1:]))
+    assert all(g2[0] - g1[1] > c_sep for g1, g2 in zip(groups, groups[1:], strict=False))
 
 
 @given(st.lists(st.booleans(), min_size=1, max_size=97), st.sampled_from([2.0, 4.0]))

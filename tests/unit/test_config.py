@@ -32,14 +32,16 @@ def test_overlay_and_types(tmp_path):
 
 
 def test_unknown_key_suggests(tmp_path):
-    with pytest.raises(ConfigError, match=r"walker.yaml: voting: unknown key 'min_vote'; did you mean 'min_votes'"):
+    with pytest.raises(ConfigError, match=r"walker.yaml: voting: unknown key 'min_vote'; "
+                                          r"did you mean 'min_votes'"):
         load_config(write(tmp_path, "voting:\n  min_vote: 3\n"))
     with pytest.raises(ConfigError, match="unknown key 'gird'; did you mean 'grid'"):
         load_config(write(tmp_path, "gird: {}\n"))
 
 
 def test_wrong_type_names_key(tmp_path):
-    with pytest.raises(ConfigError, match=r"grid.unknown_is_obstacle: expected bool, got 'yes please'"):
+    with pytest.raises(ConfigError,
+                       match=r"grid.unknown_is_obstacle: expected bool, got 'yes please'"):
         load_config(write(tmp_path, "grid:\n  unknown_is_obstacle: yes please\n"))
     with pytest.raises(ConfigError, match=r"admittance.integrator: expected one of 'zoh', 'euler'"):
         config_from_dict({"admittance": {"integrator": "rk4"}})

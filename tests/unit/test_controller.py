@@ -100,7 +100,8 @@ def test_commands_stay_within_limits(pushes):
         cmd = rec.command
         assert abs(cmd.u_mps) <= cfg.limits.u_max_mps + 1e-12
         assert abs(cmd.omega_radps) <= cfg.limits.omega_max_radps + 1e-12
-        assert -cfg.admittance.v_max_backward_mps - 1e-12 <= rec.u_d <= cfg.admittance.v_max_forward_mps + 1e-12
+        adm = cfg.admittance
+        assert -adm.v_max_backward_mps - 1e-12 <= rec.u_d <= adm.v_max_forward_mps + 1e-12
         if prev is not None:
             assert abs(cmd.u_mps - prev.u_mps) <= cfg.limits.accel_max_mps2 * 0.01 + 1e-12
         prev = cmd

@@ -56,7 +56,8 @@ def test_t_junction_observing_then_torque_picks_the_branch(driver, torque, branc
     first = decided[0]
     assert branch_of(first.selected.phi_rad, 0.1 * 1.2) == branch
     # SPEC 8 stop rule: the leader holds at least min_votes and 1.5x its runner-up.
-    votes = sorted((c.votes for c in first.clusters if c.level_radius_m == first.selected.level_radius_m), reverse=True)
+    level = first.selected.level_radius_m
+    votes = sorted((c.votes for c in first.clusters if c.level_radius_m == level), reverse=True)
     assert votes[0] >= 10 and (len(votes) == 1 or votes[0] >= 1.5 * votes[1])
     assert first.decision_time_s < 5.0
     # The robot now steers into the chosen branch on its own (robot control in S2).

@@ -55,7 +55,7 @@ def test_no_torque_no_vote_and_provisional_is_heading():
 def test_positive_torque_selects_left_after_min_votes():
     v = ClusterVoter(VotingConfig(), PHI_MAX)
     t, out = 0.0, None
-    for k in range(10):
+    for k in range(10):  # noqa: B007 - k is read after the loop
         out = v.update(groups(), 0.6, t)
         t += 0.025
         if out.decided:
