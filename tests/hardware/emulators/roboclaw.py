@@ -18,6 +18,8 @@ import threading
 import time
 import tty
 
+from ._lifecycle import PtyEmulator
+
 _DATA_LEN = {14: 1, 16: 0, 17: 0, 20: 0, 35: 4, 36: 4, 37: 8, 78: 0, 90: 0}
 
 
@@ -31,7 +33,7 @@ def crc16_xmodem(data: bytes) -> int:
     return crc
 
 
-class RoboClawEmulator:
+class RoboClawEmulator(PtyEmulator):
     """A RoboClaw on a pty.
 
     Args:
@@ -39,6 +41,8 @@ class RoboClawEmulator:
         start_counts: initial (M1, M2) encoder registers (uint32).
         max_lifetime_s: the emulator thread stops itself after this, s.
     """
+
+    thread_name = "roboclaw-emulator"
 
     def __init__(self, *, address: int = 0x80, start_counts: tuple[int, int] = (0, 0),
                  max_lifetime_s: float = 30.0) -> None:
@@ -62,26 +66,6 @@ class RoboClawEmulator:
         self._drop = 0
         self._corrupt = 0
 
-    def start(self) -> RoboClawEmulator:
-        self._thread = threading.Thread(target=self._run, name="roboclaw-emulator", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        for fd in (self._master, self._slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-
-    def __enter__(self) -> RoboClawEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
     def counts(self) -> tuple[int, int]:
         with self._lock:

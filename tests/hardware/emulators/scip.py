@@ -23,6 +23,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ._lifecycle import ThreadedEmulator
+
 AMIN, AMAX, AFRT, ARES = 0, 1080, 540, 1440
 DMIN_MM, DMAX_MM = 20, 60000
 SCAN_RPM = 2400
@@ -81,7 +83,7 @@ def data_block(values: bytes, corrupt: bool = False) -> bytes:
     return bytes(out)
 
 
-class ScipEmulator:
+class ScipEmulator(ThreadedEmulator):
     """A SCIP 2.0 TCP server emulating a UST-20LX.
 
     Args:
@@ -89,6 +91,8 @@ class ScipEmulator:
         start_timestamp_ms: sensor clock at start, ms (set near 2**24 to test the wrap).
         max_lifetime_s: the server stops itself after this, s.
     """
+
+    thread_name = "scip-emulator"
 
     def __init__(self, scan_source: Callable[[float], np.ndarray] | None = None, *,
                  start_timestamp_ms: int = 0, max_lifetime_s: float = 30.0) -> None:
@@ -117,22 +121,8 @@ class ScipEmulator:
         self.scans_sent = 0
 
     # ---- control -------------------------------------------------------------------------
-    def start(self) -> ScipEmulator:
-        self._thread = threading.Thread(target=self._run, name="scip-emulator", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
+    def _close_transport(self) -> None:
         self._listen.close()
-
-    def __enter__(self) -> ScipEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
     def coalesce_next(self, n: int = 1) -> None:
         with self._lock:

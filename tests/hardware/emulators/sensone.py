@@ -20,6 +20,8 @@ import threading
 import time
 import tty
 
+from ._lifecycle import PtyEmulator
+
 FRAME_HEADER = 0xAA
 SINC_TICK_S = 19.53125e-6  # one sinc-filter tap: sinc 512 gives the 100 Hz default
 
@@ -48,7 +50,7 @@ _CMD_COMM = re.compile(rb"^c,(\d),(\d),(\d),(\d)")
 _CMD_FILTER = re.compile(rb"^f,(\d+),(\d),(\d),(\d)")
 
 
-class SensONEEmulator:
+class SensONEEmulator(PtyEmulator):
     """A SensONE streaming gen0 frames into a pty, with fault injection.
 
     Args:
@@ -59,6 +61,8 @@ class SensONEEmulator:
         streaming: start in run mode (a powered sensor streams with its stored config).
         max_lifetime_s: the emulator thread stops itself after this, s.
     """
+
+    thread_name = "sensone-emulator"
 
     def __init__(self, *, rate_hz: float = 100.0,
                  force_n: tuple[float, float, float] = (0.0, 0.0, 0.0),
@@ -90,26 +94,6 @@ class SensONEEmulator:
         self.record_write_times = False
 
     # ---- control -------------------------------------------------------------------------
-    def start(self) -> SensONEEmulator:
-        self._thread = threading.Thread(target=self._run, name="sensone-emulator", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        for fd in (self._master, self._slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-
-    def __enter__(self) -> SensONEEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
     def set_wrench(self, force_n: tuple[float, float, float],
                    torque_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
