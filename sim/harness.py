@@ -329,10 +329,6 @@ class _Loop:
                     break
 
 
-def _unwrap_yaw(yaw: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.unwrap(yaw) if yaw.size else yaw
-
-
 def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
              fault: str | None) -> Outcome:
     """Check the scenario's success criteria against the trace."""
@@ -348,7 +344,7 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
     time_in = {k: v for k, v in time_in.items() if v > 0}
     xy = np.stack([trace["x"], trace["y"]], axis=1)
     distance = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if t.size > 1 else 0.0
-    yaw = _unwrap_yaw(trace["yaw"])
+    yaw = np.unwrap(trace["yaw"])
     net_yaw = float(yaw[-1] - yaw[0]) if yaw.size else 0.0
     s = sc.success
     fails: list[str] = []

@@ -173,6 +173,7 @@ class VotingConfig:
     track_tolerance_rad: float = 0.2
     track_hold_cycles: int = 8
     vote_single_cluster_groups: bool = False
+    vote_phi_min_rad: float = 1e-3
 
     def __post_init__(self) -> None:
         if not (isinstance(self.track_hold_cycles, int) and self.track_hold_cycles >= 0):
@@ -183,6 +184,7 @@ class VotingConfig:
             raise ConfigError(
                 f"voting needs 0 <= a_frac < b_frac <= 1, got {self.a_frac!r}, {self.b_frac!r}"
             )
+        _non_negative("voting", vote_phi_min_rad=self.vote_phi_min_rad)
         _positive("voting", min_votes=self.min_votes, timeout_s=self.timeout_s,
                   track_tolerance_rad=self.track_tolerance_rad)
         if self.lead_ratio < 1:

@@ -15,7 +15,8 @@ Resolutions beyond SPEC, documented here because they decide behaviour:
 * Walking backwards (u_d < 0, SPEC 9): the human controls omega and the speed is limited to
   `shared.backward_speed_limit_mps`; pulling back (F_h < 0 at u_d <= 0) uses the Normal damping
   so that a user stopped in Idle in front of a wall can still back away.
-* Votes are cast only while |phi_h| exceeds `vote_phi_min_rad` (SPEC 8: no torque, no vote).
+* Votes are cast only while |phi_h| exceeds `voting.vote_phi_min_rad` (SPEC 8: no torque,
+  no vote).
 """
 
 from __future__ import annotations
@@ -45,8 +46,6 @@ from walker.record import Cluster, ControllerRecord, LevelResult, Mode, State, W
 from walker.selection import ClusterVoter, classify
 from walker.shared_control import AngularCommand, angular_command, damping_for
 from walker.wrench import WrenchProcessor
-
-VOTE_PHI_MIN_RAD = 1e-3
 
 
 @functools.lru_cache(maxsize=8)
@@ -149,7 +148,7 @@ class Controller:
         if state == "observing":
             outcome = self.voter.update(
                 groups, phi_h, now_s, turned_rad=self._yaw_since_plan,
-                vote=abs(phi_h) > VOTE_PHI_MIN_RAD,
+                vote=abs(phi_h) > self.config.voting.vote_phi_min_rad,
             )
             levels = tuple(
                 LevelResult(lv.radius_m, lv.phis_rad, lv.reach_m, lv.free, g)
