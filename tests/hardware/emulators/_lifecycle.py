@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import select
 import threading
 from typing import Any
 
@@ -54,3 +55,21 @@ class PtyEmulator(ThreadedEmulator):
                 os.close(fd)
             except OSError:
                 pass
+
+    def _read_into(self, rx: bytearray, timeout_s: float) -> bool | None:
+        """Wait up to `timeout_s` for bytes from the driver and append them to `rx`.
+
+        Returns True when something was read, False when nothing came, None when the pty is
+        gone (the emulator should stop serving).
+        """
+        try:
+            readable, _, _ = select.select([self._master], [], [], timeout_s)
+        except (OSError, ValueError):
+            return None
+        if not readable:
+            return False
+        try:
+            rx.extend(os.read(self._master, 4096))
+        except (BlockingIOError, OSError):
+            pass
+        return True

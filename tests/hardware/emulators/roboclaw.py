@@ -12,7 +12,6 @@ Faults: `set_status(bits)`, `drop_answers(n)`, `corrupt_answers(n)`.
 from __future__ import annotations
 
 import os
-import select
 import struct
 import threading
 import time
@@ -149,15 +148,10 @@ class RoboClawEmulator(PtyEmulator):
         last = time.monotonic()
         rx = bytearray()
         while not self._stop.is_set() and time.monotonic() < deadline:
-            try:
-                readable, _, _ = select.select([self._master], [], [], 0.002)
-            except (OSError, ValueError):
+            got = self._read_into(rx, 0.002)
+            if got is None:
                 return
-            if readable:
-                try:
-                    rx.extend(os.read(self._master, 4096))
-                except (BlockingIOError, OSError):
-                    pass
+            if got:
                 self._parse(rx)
             now = time.monotonic()
             with self._lock:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import re
-import select
 import struct
 import threading
 import time
@@ -176,15 +175,10 @@ class SensONEEmulator(PtyEmulator):
         rx = bytearray()
         while not self._stop.is_set() and time.monotonic() < deadline:
             timeout = max(0.0, next_frame - time.monotonic())
-            try:
-                readable, _, _ = select.select([self._master], [], [], timeout)
-            except (OSError, ValueError):
+            got = self._read_into(rx, timeout)
+            if got is None:
                 return
-            if readable:
-                try:
-                    rx.extend(os.read(self._master, 4096))
-                except (BlockingIOError, OSError):
-                    pass
+            if got:
                 self._handle_commands(rx)
             now = time.monotonic()
             if now < next_frame:
