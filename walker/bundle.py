@@ -71,14 +71,15 @@ def path_points(phi: float, radius_m: float, s: ArrayLike) -> NDArray[np.float64
     k = float(kappa_from_phi(a, radius_m))
     if a < _QUARTER:
         x = np.sin(k * s) / k
-        y = (1.0 - np.cos(k * s)) / k
+        # 2 sin^2(x/2) is 1 - cos(x) without the cancellation that zeroes it for tiny k.
+        y = 2.0 * np.sin(0.5 * k * s) ** 2 / k
     else:
         r = 1.0 / k
         s_arc = 0.5 * math.pi * r
         on_arc = s <= s_arc
         sa = np.minimum(s, s_arc)
         x = np.where(on_arc, np.sin(sa / r) * r, r)
-        y = np.where(on_arc, (1.0 - np.cos(sa / r)) * r, r + (s - s_arc))
+        y = np.where(on_arc, 2.0 * np.sin(0.5 * sa / r) ** 2 * r, r + (s - s_arc))
     return np.stack([x, sign * y], axis=1)
 
 

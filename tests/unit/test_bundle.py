@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from walker.bundle import kappa_from_phi, make_bundle, path_length, path_points, phi_from_kappa
@@ -50,6 +50,7 @@ def test_kappa_phi_round_trip(phi, radius):
 
 
 @given(st.floats(-1.5, 1.5), st.sampled_from([2.0, 4.0]))
+@example(4.4019536029004935e-09, 2.0)  # 1 - cos(k s) cancels to 0 for a tiny curvature
 def test_every_path_ends_at_radius_in_direction_phi(phi, radius):
     end = path_points(phi, radius, [path_length(phi, radius)])[0]
     assert math.hypot(*end) == pytest.approx(radius, abs=1e-9)
