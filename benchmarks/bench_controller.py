@@ -1,5 +1,10 @@
-"""Benchmark: one full controller cycle (scan -> grid -> levels -> clusters -> state/vote ->
-command) on scans cast from the shipped maps, against the 10 ms budget of the 100 Hz loop.
+"""Benchmark: one full controller cycle (scan -> validity -> grid -> levels -> clusters ->
+state/vote -> command -> motion shield -> limits) on scans cast from the shipped maps, against
+the 10 ms budget of the 100 Hz loop. Every cycle gets a new scan (the planning cycle's worst
+case; on the robot scans come at 40 Hz and the other 100 Hz cycles only run the shield).
+
+The same run also times the cycle with the shield's per-cycle limit switched off
+(`shield.enabled: false`) and prints the ratio.
 
 Run: python benchmarks/bench_controller.py [--cycles N]
 """
@@ -52,12 +57,17 @@ def main() -> None:
     parser.add_argument("--cycles", type=int, default=3000)
     args = parser.parse_args()
     cfg = WalkerConfig()
+    off = dataclasses.replace(cfg, shield=dataclasses.replace(cfg.shield, enabled=False))
     Controller(cfg)  # build the geometry tables once, outside the timing
-    print(f"{'scan':<12} {'median ms':>10} {'p99 ms':>8} {'median/budget':>14}")
+    print(f"{'scan':<12} {'median ms':>10} {'p99 ms':>8} {'median/budget':>14} "
+          f"{'shield off ms':>14} {'on/off':>7}")
     for label, (name, pose) in CASES.items():
         t = bench(name, pose, args.cycles, cfg)
+        t_off = bench(name, pose, args.cycles, off)
         med, p99 = float(np.median(t)), float(np.percentile(t, 99))
-        print(f"{label:<12} {med * 1e3:>10.3f} {p99 * 1e3:>8.3f} {med / BUDGET_S:>14.4f}")
+        med_off = float(np.median(t_off))
+        print(f"{label:<12} {med * 1e3:>10.3f} {p99 * 1e3:>8.3f} {med / BUDGET_S:>14.4f} "
+              f"{med_off * 1e3:>14.3f} {med / med_off:>7.2f}")
 
 
 if __name__ == "__main__":

@@ -52,9 +52,22 @@ def render(report: PlanReport, console: Console) -> None:
                  f"({math.degrees(sel.phi_rad):+.1f} deg), span {sel.span_m:.2f} m")
     head.add_row("command", f"u_cmd {report.command.u_mps:.3f} m/s, "
                             f"omega_cmd {report.command.omega_radps:+.3f} rad/s")
+    sh = report.decision.shield
+    req = report.decision.requested
+    lidar = (f"[bold red]BLIND[/] ({d['scan']['valid_fraction']:.0%} valid, "
+             f"{d['scan']['too_close_fraction']:.0%} too close in the forward sector)"
+             if report.plan.blind else f"ok ({d['scan']['valid_fraction']:.0%} valid ahead)")
+    head.add_row("lidar", lidar)
+    clear = "nothing within reach" if sh.clearance_m == math.inf else f"{sh.clearance_m:.3f} m"
+    limit = "" if sh.speed_limit_mps == math.inf else f", limit {sh.speed_limit_mps:.3f} m/s"
+    head.add_row("shield", f"{sh.reason}{limit}; clearance {clear}; requested "
+                           f"u {req.u_mps:.3f} m/s, omega {req.omega_radps:+.3f} rad/s")
     head.add_row("alpha / beta", f"{report.angular.alpha:.2f} / {report.angular.beta:.0f}")
     head.add_row("damping", f"{report.damping_ns_per_m:.2f} N·s/m")
-    if report.plan.state == "idle":
+    if report.plan.blind:
+        head.add_row("note", "blind: no forward motion until the lidar sees again "
+                             "(docs/SPEC.md 12.2)")
+    elif report.plan.state == "idle":
         head.add_row("note", "idle: from the next step this damping holds u_d near F/b, "
                              "so the user can only turn in place")
     console.print(head)

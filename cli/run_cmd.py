@@ -71,6 +71,9 @@ class LiveView:
                       else f"{s.damping_ns_per_m:.2f} N·s/m")
         table.add_row("F_h / tau_h", f"{s.force_n:+.2f} N / {s.torque_nm:+.2f} N·m")
         table.add_row("hands on", "[green]yes[/]" if s.hands_on else "[red]no[/]")
+        clear = "nothing near" if math.isinf(s.clearance_m) else f"{s.clearance_m:.2f} m"
+        table.add_row("shield / clearance", ("[bold red]BLIND[/] " if s.blind else "")
+                      + f"{s.shield} / {clear}")
         table.add_row("F/T age / scan age", f"{age(s.ft_age_s)} / {age(s.lidar_age_s)}")
         table.add_row("stale F/T / lidar", f"{c.ft_stale_events} / {c.lidar_stale_events}")
         table.add_row("dropped NaN / over-range", f"{c.ft_dropped_nan} / "
@@ -103,6 +106,15 @@ def render_summary(result: LoopResult, title: str, log: Path | None, console: An
     t.add_row("safety stops", str(s.safety_stops))
     if s.input_errors or s.log_errors:
         t.add_row("input / log errors", f"{s.input_errors} / {s.log_errors}")
+    t.add_row("shield interventions (time)", f"{s.shield_interventions} "
+                                             f"({s.shield_cycles / result.rate_hz:.1f} s)")
+    t.add_row("blind lidar", f"{s.blind_cycles / result.rate_hz:.1f} s")
+    minutes = result.duration_s / 60.0
+    t.add_row("state switches", f"{s.state_switches}"
+              + (f" ({s.state_switches / minutes:.1f} per min)" if minutes > 0 else ""))
+    t.add_row("min clearance (lidar)", f"nothing within {result.clearance_reach_m:.2f} m"
+              if math.isinf(result.min_lidar_clearance_m)
+              else f"{result.min_lidar_clearance_m:.3f} m")
     t.add_row("states", " -> ".join(result.states_visited) or "-")
     t.add_row("u_cmd min..max", f"{result.min_u_cmd_mps:+.3f}..{result.max_u_cmd_mps:+.3f} m/s")
     t.add_row("|omega_cmd| max", f"{result.max_abs_omega_cmd_radps:.3f} rad/s")

@@ -70,6 +70,35 @@ def sim_main(
 
 
 STATE_STYLE = {"normal": "green", "observing": "yellow", "assistive": "magenta", "idle": "red"}
+BLIND_MARK = "[bold white on red] BLIND [/]"
+
+
+def clearance_text(value_m: float, beyond: bool, search_m: float) -> str:
+    """A clearance for people: "nothing within 1 m" rather than a number it is not."""
+    return f"nothing within {search_m:g} m" if beyond else f"{value_m:.3f} m"
+
+
+def _shield_text(shield) -> str:  # type: ignore[no-untyped-def]
+    """Reason and, when the shield caps the speed, the cap."""
+    if shield is None:
+        return "-"
+    style = "yellow" if shield.intervened else "green"
+    limit = (f" ≤ {shield.speed_limit_mps:.2f} m/s"
+             if math.isfinite(shield.speed_limit_mps) and shield.intervened else "")
+    return f"[{style}]{shield.reason}[/]{limit}"
+
+
+def _live_clearance(tick) -> str:  # type: ignore[no-untyped-def]
+    """What the shield sees and the ground truth (the truth never reaches the controller)."""
+    from walker.sim.metrics import CLEARANCE_SEARCH_M
+
+    shield = tick.record.shield
+    seen = "none" if shield is None or not math.isfinite(shield.clearance_m) else \
+        f"{shield.clearance_m:.2f} m"
+    true_m = getattr(tick, "clearance_m", math.inf)
+    true = (f"{true_m:.2f} m" if math.isfinite(true_m)
+            else f"nothing within {CLEARANCE_SEARCH_M:g} m")
+    return f"seen {seen} / true {true}"
 
 
 def live_table(tick) -> Table:  # type: ignore[no-untyped-def]
@@ -84,7 +113,8 @@ def live_table(tick) -> Table:  # type: ignore[no-untyped-def]
     levels = " / ".join(f"R{lv.radius_m:g}: {len(lv.clusters)}" for lv in r.levels) or "-"
     votes = ", ".join(f"{math.degrees(c.phi_rad):+.0f}°:{c.votes:.1f}" for c in r.clusters
                       if c.votes > 0) or "-"
-    t.add_row("t", f"{tick.t_s:6.2f} s", "state", f"[{style}]{r.state}[/] ({r.mode})")
+    blind = f" {BLIND_MARK}" if r.blind else ""
+    t.add_row("t", f"{tick.t_s:6.2f} s", "state", f"[{style}]{r.state}[/] ({r.mode}){blind}")
     t.add_row("u_d / omega_d", f"{r.u_d:+.2f} m/s {r.omega_d:+.2f} rad/s",
               "u_cmd / omega_cmd", f"{r.command.u_mps:+.2f} m/s {r.command.omega_radps:+.2f} rad/s")
     t.add_row("F_h / tau_h", f"{r.inputs.force_n:+6.1f} N {r.inputs.torque_nm:+5.2f} N·m",
@@ -92,7 +122,30 @@ def live_table(tick) -> Table:  # type: ignore[no-untyped-def]
     t.add_row("clusters", levels, "votes", votes + (" [bold]decided[/]" if r.decided else ""))
     t.add_row("true v / omega", f"{tick.truth.v_mps:+.2f} m/s {tick.truth.omega_radps:+.2f} rad/s",
               "hands on", str(r.inputs.hands_on))
+    t.add_row("shield", _shield_text(r.shield), "clearance", _live_clearance(tick))
     return t
+
+
+def _safety_rows(d: dict) -> list[tuple[str, str]]:  # type: ignore[type-arg]
+    """The safety metrics of one run's JSON (walker.sim.metrics), one row each."""
+    from walker.sim.metrics import NEAR_MISS_M, NEAR_OBSTACLE_M
+
+    reasons = ", ".join(f"{k} {v:.1f} s" for k, v in d["shield_reasons"].items()) or "-"
+    return [
+        ("collisions", str(d["collisions"])),
+        ("min clearance", clearance_text(d["min_clearance_m"], d["min_clearance_beyond_search"],
+                                         d["clearance_search_m"])),
+        ("near misses", f"{d['near_misses']} (below {NEAR_MISS_M:g} m for "
+                        f"{d['near_miss_time_s']:.1f} s)"),
+        ("shield", f"{d['shield_interventions']} intervention(s), {d['shield_time_s']:.1f} s"),
+        ("shield reasons", reasons),
+        ("blind time", f"{d['blind_time_s']:.1f} s"),
+        ("state switches", f"{d['state_switches']} ({d['state_switches_per_min']:.1f} / min)"),
+        ("user overridden", f"{d['override_time_s']:.1f} s"),
+        ("max speed near obstacle",
+         f"{d['max_speed_near_obstacle_mps']:.2f} m/s (within {NEAR_OBSTACLE_M:g} m for "
+         f"{d['near_obstacle_time_s']:.1f} s)"),
+    ]
 
 
 def summary_table(d: dict) -> Table:  # type: ignore[type-arg]
@@ -100,12 +153,11 @@ def summary_table(d: dict) -> Table:  # type: ignore[type-arg]
                     + ("[green]success[/]" if d["success"] else "[red]failed[/]"))
     t.add_column("metric", style="cyan")
     t.add_column("value")
-    clr = d["min_clearance_m"]
+    rtf = d["real_time_factor"]
     rows = [
         ("sim / wall time", f"{d['sim_time_s']:.1f} s / {d['wall_time_s']:.1f} s "
-                            f"(real-time factor {d['real_time_factor']:.1f})"),
-        ("collisions", str(d["collisions"])),
-        ("min clearance", "> 1 m" if clr is None else f"{clr:.3f} m"),
+                            f"(real-time factor {'-' if rtf is None else f'{rtf:.1f}'})"),
+        *_safety_rows(d),
         ("states visited", " -> ".join(d["states_visited"])),
         ("time in state", ", ".join(f"{k} {v:.1f} s" for k, v in d["time_in_state_s"].items())),
         ("decision", "-" if d["decision"] is None else
@@ -180,7 +232,7 @@ def run(
 
         plot_run(result, plot)
     if as_json:
-        typer.echo(json.dumps(d))
+        typer.echo(json.dumps(d, allow_nan=False))
     else:
         Console().print(summary_table(d))
         if log is not None:
@@ -253,26 +305,61 @@ def battery(
     ok = all(r.successes == r.runs for r in rows)
     if as_json:
         typer.echo(json.dumps({"success": ok, "seeds": seeds, "wall_time_s": wall,
-                               "scenarios": [r.to_json() for r in rows]}))
+                               "scenarios": [r.to_json() for r in rows]}, allow_nan=False))
     else:
-        table = Table(title=f"battery: {len(chosen)} scenarios x {seeds} seeds "
-                            f"({wall:.0f} s wall)")
-        table.add_column("scenario", no_wrap=True, min_width=22)
-        for col in ("success", "collisions", "min clearance (m)", "decision median / p90 (s)",
-                    "RTF"):
-            table.add_column(col, justify="right")
-        for r in rows:
-            dec = ("-" if r.decision_time_median_s is None else
-                   f"{r.decision_time_median_s:.2f} / {r.decision_time_p90_s:.2f}")
-            clr = "> 1" if not math.isfinite(r.min_clearance_m) else f"{r.min_clearance_m:.3f}"
-            style = "green" if r.successes == r.runs else "red"
-            table.add_row(r.scenario, f"[{style}]{r.successes}/{r.runs}[/]", str(r.collisions),
-                          clr, dec, f"{r.real_time_factor:.1f}")
-        Console().print(table)
+        out = Console()
+        for table in battery_tables(rows, f"battery: {len(chosen)} scenarios x {seeds} seeds "
+                                          f"({wall:.0f} s wall)"):
+            out.print(table)
         for r in rows:
             for seed, why in r.failures:
                 console.print(f"[red]{r.scenario} seed {seed}:[/] {why}")
     raise typer.Exit(0 if ok else 1)
+
+
+def _scenario_table(title: str, columns: tuple[str, ...], caption: str | None = None,
+                    wrap: tuple[str, ...] = ()) -> Table:
+    """A table with a scenario column that never wraps; headers carry their own line breaks
+    and numbers never wrap (a number split over two lines misreads), text in `wrap` may."""
+    table = Table(title=title, caption=caption, caption_justify="left", pad_edge=False)
+    table.add_column("scenario", no_wrap=True, min_width=22)
+    for header in columns:
+        table.add_column(header, justify="right", no_wrap=header not in wrap)
+    return table
+
+
+CLEARANCE_HEADER = "min\nclearance\n(m)"
+
+
+def battery_tables(rows, title: str) -> tuple[Table, Table]:  # type: ignore[no-untyped-def]
+    """Outcome and safety, one line per scenario each: two narrow tables rather than one
+    that wraps on an 80-column terminal."""
+    outcome = _scenario_table(
+        title, ("success", "coll.", CLEARANCE_HEADER, "decision\nmed/p90 (s)", "RTF"),
+        wrap=(CLEARANCE_HEADER,))
+    safety = _scenario_table(
+        "safety",
+        ("near\nmisses", "shield", "blind\n(s)", "switch/\nmin", "overr.\n(s)", "v near\n(m/s)"),
+        caption="coll.: collisions; near misses: episodes below 0.15 m; shield: "
+                "interventions; switch/min: state switches per minute, median/max; overr.: "
+                "the user's torque overruled; v near: max speed within 0.5 m. Counts and "
+                "times are sums over the runs.")
+    for r in rows:
+        style = "green" if r.successes == r.runs else "red"
+        outcome.add_row(
+            r.scenario, f"[{style}]{r.successes}/{r.runs}[/]", str(r.collisions),
+            f"nothing within {r.clearance_search_m:g} m" if r.min_clearance_beyond_search
+            else f"{r.min_clearance_m:.3f}",
+            "-" if r.decision_time_median_s is None else
+            f"{r.decision_time_median_s:.2f}/{r.decision_time_p90_s:.2f}",
+            "-" if r.real_time_factor is None else f"{r.real_time_factor:.1f}",
+        )
+        safety.add_row(
+            r.scenario, str(r.near_misses), str(r.shield_interventions), f"{r.blind_time_s:.1f}",
+            f"{r.state_switches_per_min_median:.1f}/{r.state_switches_per_min_max:.1f}",
+            f"{r.override_time_s:.1f}", f"{r.max_speed_near_obstacle_mps:.2f}",
+        )
+    return outcome, safety
 
 
 def register(root: typer.Typer) -> None:

@@ -3,12 +3,16 @@
 Each run draws its own user from the seed (speed, force scale, torque onset, tremor and gait,
 grip load and grip offsets), so a battery checks that an outcome holds for a population of
 users, not for one script.
+
+A row aggregates its runs' JSON (`walker.sim.metrics` says what each metric means): counts and
+times are summed over the runs, the clearance is the smallest (with the runs' "nothing within
+the search radius" flag only when every run had it), the state-switch rate is given as median
+and maximum, the speed near obstacles as the maximum.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -18,6 +22,7 @@ import numpy as np
 
 from walker.config import WalkerConfig
 from walker.sim.harness import SimRun
+from walker.sim.metrics import CLEARANCE_SEARCH_M
 from walker.sim.scenario import Scenario, UserSpec
 
 
@@ -61,7 +66,7 @@ def randomised(scenario: Scenario, seed: int) -> Scenario:
 
 @dataclass(frozen=True)
 class BatteryRow:
-    """One scenario's summary over its seeds."""
+    """One scenario's summary over its seeds (module doc); every field is finite or None."""
 
     scenario: str
     runs: int
@@ -70,8 +75,17 @@ class BatteryRow:
     min_clearance_m: float
     decision_time_median_s: float | None
     decision_time_p90_s: float | None
-    real_time_factor: float
+    real_time_factor: float | None
     failures: tuple[tuple[int, str], ...]
+    min_clearance_beyond_search: bool = False
+    clearance_search_m: float = CLEARANCE_SEARCH_M
+    near_misses: int = 0
+    shield_interventions: int = 0
+    blind_time_s: float = 0.0
+    state_switches_per_min_median: float = 0.0
+    state_switches_per_min_max: float = 0.0
+    override_time_s: float = 0.0
+    max_speed_near_obstacle_mps: float = 0.0
 
     @property
     def success_rate(self) -> float:
@@ -81,9 +95,38 @@ class BatteryRow:
         d = dataclasses.asdict(self)
         d["success_rate"] = self.success_rate
         d["failures"] = [{"seed": s, "why": w} for s, w in self.failures]
-        if not math.isfinite(self.min_clearance_m):
-            d["min_clearance_m"] = None
         return d
+
+
+def summarise(scenario: str, outs: Sequence[dict[str, Any]]) -> BatteryRow:
+    """One row from the `RunResult.to_json()` of each run of a scenario."""
+    times = [o["decision"]["time_s"] for o in outs
+             if o["decision"] and o["decision"].get("time_s") is not None]
+    rtfs = [o["real_time_factor"] for o in outs if o["real_time_factor"] is not None]
+    rates = [o["state_switches_per_min"] for o in outs]
+    search = min((o["clearance_search_m"] for o in outs), default=CLEARANCE_SEARCH_M)
+    return BatteryRow(
+        scenario=scenario,
+        runs=len(outs),
+        successes=sum(o["success"] for o in outs),
+        collisions=sum(o["collisions"] for o in outs),
+        # A run beyond the search reports the radius, a lower bound: the min stays correct.
+        min_clearance_m=min((o["min_clearance_m"] for o in outs), default=search),
+        min_clearance_beyond_search=all(o["min_clearance_beyond_search"] for o in outs),
+        clearance_search_m=search,
+        decision_time_median_s=float(np.median(times)) if times else None,
+        decision_time_p90_s=float(np.percentile(times, 90)) if times else None,
+        real_time_factor=float(np.median(rtfs)) if rtfs else None,
+        failures=tuple((o["seed"], "; ".join(o["failures"])) for o in outs if not o["success"]),
+        near_misses=sum(o["near_misses"] for o in outs),
+        shield_interventions=sum(o["shield_interventions"] for o in outs),
+        blind_time_s=float(sum(o["blind_time_s"] for o in outs)),
+        state_switches_per_min_median=float(np.median(rates)) if rates else 0.0,
+        state_switches_per_min_max=float(max(rates, default=0.0)),
+        override_time_s=float(sum(o["override_time_s"] for o in outs)),
+        max_speed_near_obstacle_mps=float(
+            max((o["max_speed_near_obstacle_mps"] for o in outs), default=0.0)),
+    )
 
 
 def _run_one(args: tuple[Scenario, int, WalkerConfig]) -> dict[str, Any]:
@@ -115,23 +158,4 @@ def run_battery(
                 results[out["scenario"]].append(out)
                 if on_done:
                     on_done(out)
-    rows = []
-    for sc in scenarios:
-        outs = results[sc.name]
-        times = [o["decision"]["time_s"] for o in outs if o["decision"]]
-        clear = [o["min_clearance_m"] for o in outs if o["min_clearance_m"] is not None]
-        rows.append(BatteryRow(
-            scenario=sc.name,
-            runs=len(outs),
-            successes=sum(o["success"] for o in outs),
-            collisions=sum(o["collisions"] for o in outs),
-            min_clearance_m=min(clear) if clear else math.inf,
-            decision_time_median_s=float(np.median(times)) if times else None,
-            decision_time_p90_s=float(np.percentile(times, 90)) if times else None,
-            real_time_factor=float(np.median([o["real_time_factor"] for o in outs])),
-            failures=tuple((o["seed"], "; ".join(o["failures"])) for o in outs if not o["success"]),
-        ))
-    return rows
-
-
-
+    return [summarise(sc.name, results[sc.name]) for sc in scenarios]

@@ -6,7 +6,9 @@ controller and F/T 100 Hz, odometry 100 Hz, lidar 40 Hz, each on its own `RateTi
 reads the true state (a person sees the world) and applies forces at the handles, so they pass
 through the F/T sensors into the body. Randomness comes from one seed: same seed, same trace.
 
-The run starts with a hands-off tare (`TARE_S`), as `walker run` does on the robot.
+The run starts with a hands-off tare (`TARE_S`), as `walker run` does on the robot. The
+ground-truth clearance is sampled at `CLEARANCE_HZ` into its own series; the safety metrics
+(`walker.sim.metrics`) are computed from it and from the control trace.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,7 +31,9 @@ from walker.messages import LaserScan, Odometry, Wrench
 from walker.plan_cycle import resolve_map
 from walker.record import STATES, ControllerRecord
 from walker.selection import branch_of
+from walker.shield import ShieldReason
 from walker.sim.engine import EngineConfig, RateTimer, SimEngine
+from walker.sim.metrics import CLEARANCE_SEARCH_M, SafetyMetrics, safety_metrics, sample_periods
 from walker.sim.rollator import GroundTruth, SimRollator
 from walker.sim.rollator_params import RollatorParams
 from walker.sim.scenario import Scenario
@@ -38,9 +42,12 @@ from walker.sim.world import FrictionPatch, SimWorld
 
 TARE_S = 0.3
 CONTROL_HZ = 100.0
-CLEARANCE_HZ = 10.0
+CLEARANCE_HZ = 20.0
 SNAPSHOT_S = 1.0
 IDLE_SETTLE_S = 0.5
+"""Braking time granted on entering idle, on top of the damping ramp (SPEC 13)."""
+TIP_OVER_RAD = 0.5
+"""A robot tilted further than this has tipped over: the run ends with a fault."""
 DECISION_STRAIGHT_BAND_RAD = 0.3
 """|phi| of the decided cluster below which the decision is called `straight`."""
 
@@ -48,8 +55,16 @@ TRACE_FIELDS = (
     "t", "x", "y", "yaw", "v_true", "omega_true", "v_odom", "omega_odom", "push_left",
     "push_right", "force", "torque", "user_force", "user_torque", "u_d", "omega_d", "u_cmd",
     "omega_cmd", "state", "damping", "n_near", "n_far", "hands_on", "decided",
-    "raw_left_fz", "raw_right_fz",
+    "raw_left_fz", "raw_right_fz", "planned", "blind", "shield", "shield_reason",
 )
+"""`planned`, `blind` and `shield` are 0/1 (a scan was processed; the lidar counted as blind;
+the shield intervened), `shield_reason` an index in SHIELD_REASONS (-1 when a record carries
+no shield result)."""
+CLEARANCE_FIELDS = ("t", "clearance_m", "v_true")
+"""The ground-truth clearance series at CLEARANCE_HZ: time, body-to-wall distance (inf when no
+wall is within the search radius) and the true speed at that instant."""
+SHIELD_REASONS: tuple[str, ...] = get_args(ShieldReason)
+_REASON_INDEX = {name: i for i, name in enumerate(SHIELD_REASONS)}
 
 
 @dataclass(frozen=True)
@@ -58,8 +73,7 @@ class Outcome:
 
     success: bool
     failures: tuple[str, ...]
-    collisions: int
-    min_clearance_m: float
+    safety: SafetyMetrics
     states_visited: tuple[str, ...]
     time_in_state_s: dict[str, float]
     decision: dict[str, Any] | None
@@ -67,6 +81,15 @@ class Outcome:
     distance_m: float
     net_yaw_rad: float
     fault: str | None
+
+    @property
+    def collisions(self) -> int:
+        return self.safety.collisions
+
+    @property
+    def min_clearance_m(self) -> float:
+        """Ground-truth minimum clearance; inf when no wall came within the search radius."""
+        return self.safety.min_clearance_m
 
 
 @dataclass(frozen=True)
@@ -77,6 +100,7 @@ class RunResult:
         trace: per control tick, arrays named by `TRACE_FIELDS` (state as an index in STATES).
         snapshots: controller records kept every SNAPSHOT_S and at state changes, with the
             true pose at that moment, for plots.
+        clearance: the ground-truth clearance series, arrays named by `CLEARANCE_FIELDS`.
     """
 
     scenario: Scenario
@@ -87,22 +111,25 @@ class RunResult:
     snapshots: tuple[tuple[tuple[float, float, float], ControllerRecord], ...] = field(repr=False)
     outcome: Outcome
     occ_map: OccupancyMap = field(repr=False)
+    clearance: dict[str, NDArray[np.float64]] = field(default_factory=dict, repr=False)
 
     @property
     def real_time_factor(self) -> float:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
     def to_json(self) -> dict[str, Any]:
+        """The CONTRACTS.md keys; strict JSON (no NaN, no infinity)."""
         o = self.outcome
+        rtf = self.real_time_factor
         return {
             "scenario": self.scenario.name,
             "seed": self.seed,
             "success": o.success,
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
-            "real_time_factor": self.real_time_factor,
-            "collisions": o.collisions,
-            "min_clearance_m": o.min_clearance_m if math.isfinite(o.min_clearance_m) else None,
+            # A run too short for the clock to tick has no measurable rate.
+            "real_time_factor": rtf if math.isfinite(rtf) else None,
+            **o.safety.to_json(),
             "states_visited": list(o.states_visited),
             "time_in_state_s": o.time_in_state_s,
             "decision": o.decision,
@@ -127,6 +154,8 @@ class Tick:
     odometry: Odometry
     scan: LaserScan | None
     new_scan: bool
+    clearance_m: float = math.inf
+    """The latest ground-truth clearance sample (inf: no wall within the search radius)."""
 
 
 class SimRun:
@@ -177,7 +206,8 @@ class SimRun:
                          for p in sc.patches],
             )
             robot = SimRollator(engine, world, sc.start_pose, params=self.rollator,
-                                rng=sensor_rng, motorised=sc.motorised)
+                                rng=sensor_rng, motorised=sc.motorised,
+                                lidar_faults=sc.lidar_faults)
             static = _occupied_points(self.occ_map) if sc.fuse_map else None
             controller = Controller(cfg, static_map_points_m=static)
             user = make_user(sc.user, cfg.wrench.handle_offset_m, user_rng)
@@ -189,13 +219,23 @@ class SimRun:
         trace = {k: np.asarray(v, dtype=np.float64) for k, v in loop.trace.items()}
         outcome = evaluate(sc, trace, loop, fault)
         return RunResult(sc, self.seed, float(loop.t_end), wall, trace, tuple(loop.snapshots),
-                         outcome, self.occ_map)
+                         outcome, self.occ_map, loop.clearance_arrays())
+
+
+def clearance_search_m(sc: Scenario) -> float:
+    """How far to look for walls: 1 m, or farther if the success criterion needs it checked."""
+    need = sc.success.min_clearance_m
+    return max(CLEARANCE_SEARCH_M, need) if need is not None else CLEARANCE_SEARCH_M
 
 
 def _occupied_points(occ_map: OccupancyMap) -> NDArray[np.float64]:
     rows, cols = np.nonzero(occ_map.occupied)
     x, y = occ_map.cell_to_world(rows, cols)
     return np.stack([x, y], axis=1)
+
+
+class SimFault(WalkerError):
+    """The simulated robot left what the run can go on from (it tipped over)."""
 
 
 class _Loop:
@@ -214,7 +254,9 @@ class _Loop:
         self.trace: dict[str, list[float]] = {k: [] for k in TRACE_FIELDS}
         self.snapshots: list[tuple[tuple[float, float, float], ControllerRecord]] = []
         self.collisions = 0
-        self.min_clearance = math.inf
+        self.clearance: dict[str, list[float]] = {k: [] for k in CLEARANCE_FIELDS}
+        self.clearance_search_m = clearance_search_m(run.scenario)
+        self.last_clearance = math.inf
         self.decision: dict[str, Any] | None = None
         self.exit: str | None = None
         self.t_end = 0.0
@@ -272,7 +314,12 @@ class _Loop:
                         self.collisions += 1
                     in_collision = contact
                     if clearance_timer.due(t):
-                        self.min_clearance = min(self.min_clearance, robot.min_clearance())
+                        self._sample_clearance(t, truth)
+                        tilt = robot.tilt_rad()
+                        if tilt > TIP_OVER_RAD:
+                            raise SimFault(f"the rollator tipped over at t={t:.2f} s (tilted "
+                                           f"{tilt:.2f} rad): the push at the handles lifted "
+                                           "its rear wheels")
                     self._bookkeep(t, truth, hands, record, odom, left, right)
                     if record.state != last_state or t - last_snapshot >= SNAPSHOT_S:
                         self.snapshots.append((pose, record))
@@ -281,13 +328,22 @@ class _Loop:
                         self._draw.draw(self.controller, record, truth)
                     if self.on_tick is not None:
                         self.on_tick(Tick(t, truth, record, hands, left, right, odom, scan,
-                                          new_scan))
+                                          new_scan, self.last_clearance))
                 engine.step(1)
         except WalkerError as exc:
             return f"{type(exc).__name__}: {exc}"
         finally:
             self.t_end = engine.time_s
         return None
+
+    def clearance_arrays(self) -> dict[str, NDArray[np.float64]]:
+        """The clearance series as arrays named by CLEARANCE_FIELDS."""
+        return {k: np.asarray(v, dtype=np.float64) for k, v in self.clearance.items()}
+
+    def _sample_clearance(self, t: float, truth: GroundTruth) -> None:
+        self.last_clearance = self.robot.min_clearance(self.clearance_search_m)
+        for k, v in zip(CLEARANCE_FIELDS, (t, self.last_clearance, truth.v_mps), strict=True):
+            self.clearance[k].append(v)
 
     def _grip_offsets(self, on: bool) -> None:
         """Each grip shifts each sensor's bias by a new amount (SPEC 2, thesis 5.1.2)."""
@@ -302,6 +358,7 @@ class _Loop:
     def _bookkeep(self, t: float, truth: GroundTruth, hands: HandForces,
                   record: ControllerRecord, odom: Odometry, left: Wrench, right: Wrench) -> None:
         levels = record.levels
+        shield = record.shield
         row = (
             t, truth.pose.x_m, truth.pose.y_m, truth.pose.yaw_rad, truth.v_mps,
             truth.omega_radps, odom.v_mps, odom.omega_radps, record.inputs.push_left_n,
@@ -311,9 +368,11 @@ class _Loop:
             len(levels[0].clusters) if levels else 0,
             len(levels[-1].clusters) if len(levels) > 1 else 0,
             float(record.inputs.hands_on), float(record.decided),
-            left.force_n[2], right.force_n[2],
+            left.force_n[2], right.force_n[2], float(record.planned), float(record.blind),
+            float(shield is not None and shield.intervened),
+            _REASON_INDEX.get(shield.reason, -1) if shield is not None else -1,
         )
-        for k, v in zip(TRACE_FIELDS, row, strict=False):
+        for k, v in zip(TRACE_FIELDS, row, strict=True):
             self.trace[k].append(v)
         if self.decision is None and record.decided and record.selected is not None:
             self.decision = {
@@ -329,9 +388,19 @@ class _Loop:
                     break
 
 
+def _safety(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop) -> SafetyMetrics:
+    return safety_metrics(
+        trace, loop.clearance_arrays(), collisions=loop.collisions,
+        max_torque_nm=sc.user.max_torque_nm, shield_reasons=SHIELD_REASONS,
+        control_period_s=1.0 / CONTROL_HZ, clearance_period_s=1.0 / CLEARANCE_HZ,
+        clearance_search_m=loop.clearance_search_m,
+    )
+
+
 def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
              fault: str | None) -> Outcome:
-    """Check the scenario's success criteria against the trace."""
+    """Compute the safety metrics and check the scenario's success criteria against the trace."""
+    safety = _safety(sc, trace, loop)
     t = trace["t"]
     states = trace["state"].astype(int)
     visited: list[str] = []
@@ -339,7 +408,7 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
         name = STATES[s]
         if not visited or visited[-1] != name:
             visited.append(name)
-    dt = np.diff(t, append=t[-1] + 1.0 / CONTROL_HZ) if t.size else t
+    dt = sample_periods(t, 1.0 / CONTROL_HZ)
     time_in = {name: float(dt[states == i].sum()) for i, name in enumerate(STATES)}
     time_in = {k: v for k, v in time_in.items() if v > 0}
     xy = np.stack([trace["x"], trace["y"]], axis=1)
@@ -352,6 +421,8 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
         fails.append(f"fault: {fault}")
     if s.no_collision and loop.collisions:
         fails.append(f"{loop.collisions} collision(s)")
+    if s.min_clearance_m is not None and safety.min_clearance_m < s.min_clearance_m:
+        fails.append(f"min clearance {safety.min_clearance_m:.3f} m < {s.min_clearance_m} m")
     for name in s.states_include:
         if name not in visited:
             fails.append(f"never entered {name}")
@@ -378,13 +449,18 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
             fails.append(f"heading spanned {span:.2f} rad < {s.min_yaw_span_rad} rad")
     idle = states == STATES.index("idle")
     if s.max_speed_in_idle_mps is not None and idle.any():
-        # Skip the first IDLE_SETTLE_S in idle: from walking speed the base needs that long to
-        # brake within its acceleration limit and velocity-loop lag.
-        n = int(round(IDLE_SETTLE_S * CONTROL_HZ))
+        # Skip the start of idle: the damping ramps up (SPEC 13), then from walking speed the
+        # base needs IDLE_SETTLE_S to brake within its deceleration and velocity-loop lag.
+        n = int(round((IDLE_SETTLE_S + loop.controller.config.states.damping_ramp_s) * CONTROL_HZ))
         settled = idle & (np.convolve(idle, np.ones(n), "full")[: idle.size] >= n)
         vmax = float(np.abs(trace["v_true"][settled]).max()) if settled.any() else 0.0
         if vmax > s.max_speed_in_idle_mps:
             fails.append(f"moved at {vmax:.3f} m/s in idle > {s.max_speed_in_idle_mps}")
+    if s.max_distance_during_faults_m is not None:
+        moved = max(fault_window_distances(t, xy, sc.lidar_faults), default=0.0)
+        if moved > s.max_distance_during_faults_m:
+            fails.append(f"moved {moved:.3f} m during a lidar fault > "
+                         f"{s.max_distance_during_faults_m} m")
     if s.min_turn_in_idle_rad is not None:
         turned = float(np.abs(np.diff(yaw)[idle[1:]]).sum()) if idle.any() else 0.0
         if turned < s.min_turn_in_idle_rad:
@@ -392,8 +468,7 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
     return Outcome(
         success=not fails,
         failures=tuple(fails),
-        collisions=loop.collisions,
-        min_clearance_m=loop.min_clearance,
+        safety=safety,
         states_visited=tuple(visited),
         time_in_state_s=time_in,
         decision=loop.decision,
@@ -402,6 +477,19 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
         net_yaw_rad=net_yaw,
         fault=fault,
     )
+
+
+def fault_window_distances(t: NDArray[np.float64], xy: NDArray[np.float64],
+                           faults: tuple[Any, ...]) -> list[float]:
+    """Ground-truth path length inside each lidar fault window [start_s, end_s)."""
+    if t.size < 2:
+        return [0.0 for _ in faults]
+    step = np.hypot(*np.diff(xy, axis=0).T)
+    out = []
+    for f in faults:
+        inside = (t >= f.start_s) & (t < f.end_s)
+        out.append(float(step[inside[:-1] & inside[1:]].sum()))
+    return out
 
 
 class _GuiDrawer:

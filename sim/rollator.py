@@ -18,6 +18,8 @@ the i-Walk's hardware:
   they reach the chassis through the fixed handle joints where the F/T sensors sit.
 - Sensors at their own rates (`poll`), or on demand (`read_wrenches`, `read_odometry`,
   `read_scan`); ground truth, wall contacts and clearance for metrics.
+- Lidar faults (`lidar_faults`, a scenario's NaN, blocked-window and dropout windows) act in
+  the lidar's read path and in `poll`, so the controller gets them as from a faulty driver.
 
 Frames: the map frame is the world frame; the robot frame has its origin at the rear-axle
 midpoint (CONTRACTS.md); `Pose2D` poses are of that origin.
@@ -30,6 +32,7 @@ swivels; the encoders see it, so odometry and ground truth stay consistent.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +44,7 @@ from walker.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.sim.engine import RateTimer, SimEngine
 from walker.sim.rollator_params import RollatorParams
 from walker.sim.rollator_urdf import JOINT_NAMES, urdf_file
+from walker.sim.scenario import LidarFault
 from walker.sim.sensors import (
     HandleForceTorque,
     PlanarLidar,
@@ -125,6 +129,8 @@ class SimRollator:
         rng: noise source for all sensors (each gets its own child stream, so adding a reading
             of one sensor never changes another's noise); None for exact readings.
         motorised: start with the drives on (True) or free-wheeling (False).
+        lidar_faults: lidar faults to inject (a scenario's `lidar_faults`), on the simulation
+            clock; `poll` withholds the scans of a dropout, the lidar alters the others.
 
     Raises:
         SimulationError: if the URDF cannot be loaded.
@@ -140,6 +146,7 @@ class SimRollator:
         sensors: SensorConfig | None = None,
         rng: np.random.Generator | None = None,
         motorised: bool = True,
+        lidar_faults: Sequence[LidarFault] = (),
     ) -> None:
         self.engine = engine
         self.world = world
@@ -208,7 +215,7 @@ class SimRollator:
         self.odometry = WheelOdometry(cid, body, (self._wheels[0], self._wheels[1]),
                                       prm.rear_wheel_radius_m, prm.track_m, cfg, streams[1])
         self.lidar = PlanarLidar(cid, body, self._joint["lidar"], cfg.lidar, cfg.lidar_threads,
-                                 streams[2])
+                                 streams[2], lidar_faults)
         self._ft_hook = self.ft.needs_step_hook
         self._ft_timer = RateTimer(cfg.ft_rate_hz, engine.time_s)
         self._odom_timer = RateTimer(cfg.odometry_rate_hz, engine.time_s)
@@ -340,7 +347,8 @@ class SimRollator:
         return self.odometry.read(self.engine.time_s)
 
     def read_scan(self) -> LaserScan:
-        """Take a lidar scan now."""
+        """Take a lidar scan now (NaN and blocked faults apply; a dropout does not: an
+        on-demand read is a test's look at the sensor, not the driver's stream)."""
         return self.lidar.read(self.engine.time_s)
 
     def poll(self) -> SensorReadings:
@@ -348,11 +356,15 @@ class SimRollator:
 
         Call after every physics step (or at least as often as the fastest sensor) so each
         sensor fires at its own rate: F/T and odometry at 100 Hz, lidar at 40 Hz by default.
+        Inside a lidar dropout the scan is taken (so the noise stream does not shift) but not
+        delivered: `scan` stays None, as from a driver that has gone quiet.
         """
         t = self.engine.time_s
         wrenches = self.ft.read(t) if self._ft_timer.due(t) else None
         odom = self.odometry.read(t) if self._odom_timer.due(t) else None
         scan = self.lidar.read(t) if self._scan_timer.due(t) else None
+        if scan is not None and not self.lidar.delivers(t):
+            scan = None
         return SensorReadings(wrenches, odom, scan)
 
     # -- ground truth ------------------------------------------------------------------------
@@ -367,6 +379,12 @@ class SimRollator:
         """Robot-frame origin (rear-axle midpoint) and heading in the map frame."""
         pos, orn = self._base_frame()
         return Pose2D(pos[0], pos[1], yaw_of(orn))
+
+    def tilt_rad(self) -> float:
+        """Angle between the robot's up axis and the world's: 0 upright, pi/2 on its side."""
+        _, orn = self._base_frame()
+        m = p.getMatrixFromQuaternion(orn)
+        return math.acos(max(-1.0, min(1.0, m[8])))
 
     def lidar_pose(self) -> Pose2D:
         """Lidar scan origin and heading in the map frame."""

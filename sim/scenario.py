@@ -2,16 +2,26 @@
 
 Scenario files are YAML in `worlds/scenarios/` (package data). A file holds one scenario or a
 `scenarios:` list; a `family:` block expands a movement table over speeds (the thesis'
-free-space movements: forward-slow ... s-curve-right-fast). Loading is strict: unknown keys get
-a "did you mean", wrong types name the file and key (the configuration loader's rules).
+free-space movements: forward-slow ... s-curve-right-fast); a `grid:` block (at the top level
+or as an item of a `scenarios:` list) expands one templated scenario over the product of named
+axes (`expand_grid`: push-into-wall-10n-0deg ... push-into-wall-150n-75deg). Loading is strict:
+unknown keys get a "did you mean", wrong types name the file and key (the configuration
+loader's rules).
+
+A scenario may inject lidar faults (`lidar_faults:`, `LidarFault`), which the simulated lidar
+applies in its read path (`walker.sim.sensors.PlanarLidar`), so the controller sees them as it
+would from a real driver.
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import difflib
 import importlib.resources
+import itertools
 import math
+import string
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -115,6 +125,52 @@ class Patch:
     friction: float = 0.05
 
 
+LIDAR_FAULT_KINDS = ("nan", "blocked", "dropout")
+
+
+@dataclass(frozen=True)
+class LidarFault:
+    """A lidar fault during [start_s, end_s) of simulated time (s since the run began).
+
+    The times are those of the scan stamps, so a fault is placed on the same clock as the
+    scenario's duration (the user's script counts from the start of pushing instead).
+
+    Attributes:
+        kind: "nan": every beam reads NaN (a lidar returning only invalid readings);
+            "blocked": every beam within `sector_rad` reads too close, -inf after REP 117
+            (something against the window); "dropout": no scan is delivered at all.
+        start_s, end_s: the window, s; end_s > start_s >= 0.
+        sector_rad: [a_min, a_max] beam angles in the lidar frame (rad, counter-clockwise,
+            0 = straight ahead) that a "blocked" fault covers; empty: every beam.
+    """
+
+    kind: Literal["nan", "blocked", "dropout"]
+    start_s: float
+    end_s: float
+    sector_rad: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.start_s) and self.start_s >= 0):
+            raise ConfigError(f"start_s must be a finite time >= 0 s, got {self.start_s!r}")
+        if not (math.isfinite(self.end_s) and self.end_s > self.start_s):
+            raise ConfigError(
+                f"end_s must be after start_s, got start_s {self.start_s!r}, end_s {self.end_s!r}"
+            )
+        if self.sector_rad and self.kind != "blocked":
+            raise ConfigError(f"sector_rad applies to kind 'blocked' only, not {self.kind!r}")
+        if self.sector_rad and not (len(self.sector_rad) == 2
+                                    and all(math.isfinite(a) for a in self.sector_rad)
+                                    and self.sector_rad[0] < self.sector_rad[1]):
+            raise ConfigError(
+                f"sector_rad must be [a_min, a_max] with a_min < a_max (rad), "
+                f"got {list(self.sector_rad)!r}"
+            )
+
+    def active(self, t_s: float) -> bool:
+        """Whether the fault holds at simulated time t_s (the window is half open)."""
+        return self.start_s <= t_s < self.end_s
+
+
 @dataclass(frozen=True)
 class Success:
     """Success criteria; each one that is set must hold.
@@ -131,6 +187,11 @@ class Success:
         min_yaw_span_rad: max minus min heading over the run at least this (left-right turns).
         max_speed_in_idle_mps: |true speed| while in idle at most this.
         min_turn_in_idle_rad: |heading change| accumulated while idle at least this.
+        min_clearance_m: the smallest body-to-wall distance over the run at least this.
+        max_distance_during_faults_m: for every lidar fault window [start_s, end_s), the
+            ground-truth path length of the robot-frame origin over the trace samples with
+            start_s <= t < end_s at most this (the braking distance of a robot that must not
+            advance on a faulty lidar); needs `lidar_faults`.
         no_fault: the run ended without a controller or simulation fault.
     """
 
@@ -145,6 +206,8 @@ class Success:
     min_yaw_span_rad: float | None = None
     max_speed_in_idle_mps: float | None = None
     min_turn_in_idle_rad: float | None = None
+    min_clearance_m: float | None = None
+    max_distance_during_faults_m: float | None = None
     no_fault: bool = True
 
     def __post_init__(self) -> None:
@@ -175,10 +238,13 @@ class Scenario:
     aliases: tuple[str, ...] = ()
     thesis: bool = False
     fuse_map: bool = False
+    lidar_faults: tuple[LidarFault, ...] = ()
 
     def __post_init__(self) -> None:
         if len(self.start) != 3:
             raise ConfigError(f"start must be [x, y, yaw], got {list(self.start)!r}")
+        if self.success.max_distance_during_faults_m is not None and not self.lidar_faults:
+            raise ConfigError("success.max_distance_during_faults_m needs lidar_faults")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ConfigError(f"duration_s must be > 0, got {self.duration_s!r}")
         if self.success.exit is not None and self.success.exit not in self.goals:
@@ -203,6 +269,7 @@ def _scenario_from_dict(data: dict[str, Any], where: str) -> Scenario:
     user = data.pop("user", None)
     patches = data.pop("patches", None) or []
     success = data.pop("success", None)
+    faults = data.pop("lidar_faults", None)
     try:
         scenario = build_dataclass(Scenario, data, where)
         return dataclasses.replace(
@@ -213,9 +280,34 @@ def _scenario_from_dict(data: dict[str, Any], where: str) -> Scenario:
             patches=tuple(build_dataclass(Patch, p, f"{where}.patches[{i}]")
                           for i, p in enumerate(patches)),
             success=build_dataclass(Success, success, f"{where}.success"),
+            lidar_faults=build_lidar_faults(faults, f"{where}.lidar_faults"),
         )
     except ConfigError as exc:
-        raise ScenarioError(str(exc)) from None
+        # Checks across sections (Scenario.__post_init__) do not know the file and name.
+        msg = str(exc)
+        raise ScenarioError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+
+
+def build_lidar_faults(data: Any, where: str) -> tuple[LidarFault, ...]:
+    """LidarFaults from YAML: a list of {kind, start_s, end_s[, sector_rad]} mappings.
+
+    The required keys are checked here so that a missing one is named (the dataclass builder
+    would only see a missing constructor argument).
+    """
+    if data is None:
+        return ()
+    if not isinstance(data, list):
+        raise ConfigError(f"{where}: expected a list of faults, got {type(data).__name__}")
+    out = []
+    for i, entry in enumerate(data):
+        at = f"{where}[{i}]"
+        if isinstance(entry, dict):
+            missing = [k for k in ("kind", "start_s", "end_s") if k not in entry]
+            if missing:
+                raise ConfigError(f"{at}: missing key {missing[0]!r} (kinds: "
+                                  f"{', '.join(LIDAR_FAULT_KINDS)})")
+        out.append(build_dataclass(LidarFault, entry, at))
+    return tuple(out)
 
 
 def build_user(data: Any, where: str) -> UserSpec:
@@ -269,18 +361,175 @@ def _expand_family(family: dict[str, Any], where: str) -> list[dict[str, Any]]:
     return out
 
 
+GRID_FUNCTIONS: dict[str, Any] = {
+    "sin": math.sin, "cos": math.cos, "tan": math.tan, "sqrt": math.sqrt,
+    "radians": math.radians, "degrees": math.degrees, "abs": abs, "min": min, "max": max,
+}
+"""Functions a `grid:` expression may call."""
+GRID_CONSTANTS = {"pi": math.pi}
+_GRID_OPERATORS: dict[type, Any] = {
+    ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
+    ast.Div: lambda a, b: a / b, ast.Pow: lambda a, b: a ** b,
+    ast.USub: lambda a: -a, ast.UAdd: lambda a: +a,
+}
+
+
+def expand_grid(grid: Any, where: str) -> list[dict[str, Any]]:
+    """One templated scenario over the product of named axes.
+
+    `grid: {name_format: "push-into-wall-{force}n-{angle}deg", axes: {force: [10, 25, ...],
+    angle: [0, 30, ...]}, base: {...scenario keys...}}` gives one scenario per combination,
+    the first axis outermost; `name_format` must use every axis, so names are distinct.
+
+    Templating is applied to every string value inside `base` (keys are never templated),
+    with the combination's axis values:
+
+    - a string that is exactly one placeholder, `"{force}"`, becomes the axis value itself
+      (a number stays a number);
+    - a string that starts with `=` is an arithmetic expression, evaluated after the
+      placeholders are replaced: numbers, `+ - * / **`, parentheses, `pi` and the functions
+      of `GRID_FUNCTIONS` (`"=2.0 - 3.22 * cos(radians({angle}))"`);
+    - any other string gets every `{axis}` replaced by the value's text (str.format rules:
+      `{{` and `}}` are literal braces).
+    """
+    if not isinstance(grid, dict):
+        raise ScenarioError(f"{where}: grid: expected a mapping with base, axes, name_format")
+    for key in ("base", "axes", "name_format"):
+        if key not in grid:
+            raise ScenarioError(f"{where}: grid needs a {key!r} key")
+    unknown = set(grid) - {"base", "axes", "name_format"}
+    if unknown:
+        raise ScenarioError(f"{where}: grid has unknown key {sorted(unknown)[0]!r} "
+                            "(known: base, axes, name_format)")
+    axes = _grid_axes(grid["axes"], where)
+    fmt, base = grid["name_format"], grid["base"]
+    if not isinstance(fmt, str):
+        raise ScenarioError(f"{where}: grid.name_format: expected a string, got {fmt!r}")
+    used = _placeholders(fmt, axes, f"{where}: grid.name_format")
+    if set(axes) - used:
+        raise ScenarioError(f"{where}: grid.name_format must use every axis, "
+                            f"{sorted(set(axes) - used)[0]!r} is missing")
+    if not isinstance(base, dict):
+        raise ScenarioError(f"{where}: grid.base: expected a mapping of scenario keys")
+    if "name" in base:
+        raise ScenarioError(f"{where}: grid.base must not set 'name' (name_format does)")
+    out = []
+    for combo in itertools.product(*axes.values()):
+        values = dict(zip(axes, combo, strict=True))
+        entry = _fill_template(base, values, f"{where}: grid.base")
+        entry["name"] = fmt.format_map(values)
+        out.append(entry)
+    return out
+
+
+def _grid_axes(axes: Any, where: str) -> dict[str, list[Any]]:
+    """Validated axes: identifier names, each a non-empty list of numbers or strings."""
+    if not isinstance(axes, dict) or not axes:
+        raise ScenarioError(f"{where}: grid.axes: expected a mapping of axis -> list of values")
+    for name, values in axes.items():
+        if not (isinstance(name, str) and name.isidentifier()):
+            raise ScenarioError(f"{where}: grid.axes: axis name {name!r} is not an identifier")
+        if not (isinstance(values, list) and values and all(
+                isinstance(v, (int, float, str)) and not isinstance(v, bool) for v in values)):
+            raise ScenarioError(
+                f"{where}: grid.axes.{name}: expected a non-empty list of numbers or strings")
+    return axes
+
+
+def _placeholders(text: str, axes: dict[str, Any], where: str) -> set[str]:
+    """Axis names a template string refers to; an unknown name or a bad brace is an error."""
+    try:
+        fields = {f for _, f, _, _ in string.Formatter().parse(text) if f is not None}
+    except ValueError as exc:
+        raise ScenarioError(f"{where}: {exc} in {text!r} (write {{{{ for a brace)") from None
+    for f in fields:
+        if f not in axes:
+            raise ScenarioError(f"{where}: {{{f}}} is not a grid axis "
+                                f"(axes: {', '.join(axes)})")
+    return fields
+
+
+def _fill_template(value: Any, values: dict[str, Any], where: str) -> Any:
+    """A copy of a YAML value with every string templated (`expand_grid` rules)."""
+    if isinstance(value, dict):
+        return {k: _fill_template(v, values, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, list):
+        return [_fill_template(v, values, f"{where}[{i}]") for i, v in enumerate(value)]
+    if not isinstance(value, str):
+        return value
+    _placeholders(value, values, where)
+    name = value[1:-1]
+    if value == f"{{{name}}}" and name in values:
+        return values[name]
+    text = value.format_map(values)
+    if text.startswith("="):
+        return _evaluate(text[1:], f"{where} ({text!r})")
+    return text
+
+
+def _evaluate(expression: str, where: str) -> float:
+    """The value of a `grid:` arithmetic expression (no names but pi and GRID_FUNCTIONS)."""
+    try:
+        tree = ast.parse(expression.strip(), mode="eval")
+        value = _evaluate_node(tree.body)
+    except (SyntaxError, ValueError, TypeError, ZeroDivisionError, OverflowError) as exc:
+        raise ScenarioError(f"{where}: cannot evaluate: {exc}") from None
+    return float(value) + 0.0  # + 0.0 turns -0.0 into 0.0
+
+
+def _evaluate_node(node: ast.AST) -> float:
+    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+        return float(node.value)  # float powers overflow at once; int powers could run on
+    if isinstance(node, ast.Name) and node.id in GRID_CONSTANTS:
+        return GRID_CONSTANTS[node.id]
+    if isinstance(node, ast.BinOp) and type(node.op) in _GRID_OPERATORS:
+        return _GRID_OPERATORS[type(node.op)](_evaluate_node(node.left),
+                                              _evaluate_node(node.right))
+    if isinstance(node, ast.UnaryOp) and type(node.op) in _GRID_OPERATORS:
+        return _GRID_OPERATORS[type(node.op)](_evaluate_node(node.operand))
+    if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+            and node.func.id in GRID_FUNCTIONS and not node.keywords):
+        return GRID_FUNCTIONS[node.func.id](*(_evaluate_node(a) for a in node.args))
+    raise ValueError(f"{ast.unparse(node)!r} is not allowed (numbers, + - * / **, pi, "
+                     f"{', '.join(GRID_FUNCTIONS)})")
+
+
+def _expand_items(items: list[Any], where: str) -> list[Any]:
+    """A `scenarios:` list with every `{grid: ...}` item replaced by its scenarios."""
+    out: list[Any] = []
+    for item in items:
+        if isinstance(item, dict) and "grid" in item:
+            out.extend(_grid_only(item, where))
+        else:
+            out.append(item)
+    return out
+
+
+def _grid_only(data: dict[str, Any], where: str) -> list[dict[str, Any]]:
+    """Expand a mapping that holds a `grid:` and nothing else (other keys would be lost)."""
+    extra = set(data) - {"grid"}
+    if extra:
+        raise ScenarioError(f"{where}: a grid entry holds only 'grid', "
+                            f"found {sorted(extra)[0]!r} beside it (put it in grid.base)")
+    return expand_grid(data["grid"], where)
+
+
 def load_scenario_file(path: Path | Any) -> list[Scenario]:
-    """All scenarios of one YAML file (a single one, a `scenarios:` list or a `family:`)."""
+    """All scenarios of one YAML file: a single one, a `scenarios:` list (whose items may be
+    `grid:` entries), a `family:` or a `grid:`."""
     data = read_yaml(path, ScenarioError, "scenario file")
     where = str(getattr(path, "name", path))
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}: expected a mapping at the top level")
     if "family" in data:
         entries = _expand_family(data["family"], where)
+    elif "grid" in data:
+        entries = _grid_only(data, where)
     elif "scenarios" in data:
         entries = data["scenarios"]
         if not isinstance(entries, list):
             raise ScenarioError(f"{where}: scenarios: expected a list")
+        entries = _expand_items(entries, where)
     else:
         entries = [data]
     out = []

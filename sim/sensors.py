@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 import operator
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -46,6 +47,7 @@ from numpy.typing import NDArray
 from walker.config import LidarConfig
 from walker.errors import ConfigError
 from walker.messages import LaserScan, Odometry, Pose2D, Wrench
+from walker.sim.scenario import LidarFault
 from walker.sim.world import RAY_MASK_WALLS
 
 Vec3 = tuple[float, float, float]
@@ -356,9 +358,15 @@ class PlanarLidar:
     """A planar scanning lidar on one link, by PyBullet's batched ray test (UST-20LX).
 
     Beams start at the lidar link origin and follow its orientation (a pitching robot tilts the
-    scan plane); they hit walls only (`RAY_MASK_WALLS`). Conventions match
-    `walker.raycast.cast_scan`: `inf` for no return within range_max, NaN below range_min, one
-    noise draw per beam, valid returns clipped to [range_min, range_max].
+    scan plane); they hit walls only (`RAY_MASK_WALLS`). Ranges follow REP 117: `inf` for no
+    return within range_max, `-inf` for a hit closer than range_min (too close to measure), NaN
+    for an invalid reading; one noise draw per beam, valid returns clipped to
+    [range_min, range_max].
+
+    Faults (`walker.sim.scenario.LidarFault`) act on the scans stamped inside their windows,
+    after the noise, so the noise stream is the same with and without them: "nan" makes every
+    beam NaN, "blocked" every beam of its sector `-inf`, both applied in the order given;
+    "dropout" withholds the scan (`delivers`), which the robot's `poll` honours.
 
     Args:
         client_id: PyBullet client.
@@ -367,10 +375,12 @@ class PlanarLidar:
         config: beam geometry and noise.
         threads: `numThreads` for `rayTestBatch`.
         rng: noise source; None for exact ranges.
+        faults: lidar faults to inject, on the simulation clock of the scan stamps.
     """
 
     def __init__(self, client_id: int, body_id: int, link: int, config: LidarConfig,
-                 threads: int, rng: np.random.Generator | None) -> None:
+                 threads: int, rng: np.random.Generator | None,
+                 faults: Sequence[LidarFault] = ()) -> None:
         self._cid = client_id
         self._body = body_id
         self._link = link
@@ -378,10 +388,45 @@ class PlanarLidar:
         self._threads = threads
         self._rng = rng
         angles = config.angle_min_rad + config.angle_increment_rad * np.arange(config.n_beams)
+        self._angles = angles
         # Beam end points in the lidar frame at range_max; rotated into the world per scan.
         self._ends_local = config.range_max_m * np.stack(
             [np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
         self._from = np.empty((config.n_beams, 3))
+        self.faults = tuple(faults)
+
+    @property
+    def faults(self) -> tuple[LidarFault, ...]:
+        """The injected faults (settable: a test or a scenario may change them mid-run)."""
+        return self._faults
+
+    @faults.setter
+    def faults(self, faults: Sequence[LidarFault]) -> None:
+        self._faults = tuple(faults)
+        # Beam masks of the "blocked" faults, computed once: a scan only looks them up.
+        self._sector_masks = [self._sector_mask(f) for f in self._faults]
+
+    def _sector_mask(self, fault: LidarFault) -> NDArray[np.bool_] | None:
+        """Beams a "blocked" fault covers (None: every beam, or not a "blocked" fault)."""
+        if fault.kind != "blocked" or not fault.sector_rad:
+            return None
+        a_min, a_max = fault.sector_rad
+        return (self._angles >= a_min) & (self._angles <= a_max)
+
+    def delivers(self, stamp_s: float) -> bool:
+        """Whether a scan stamped `stamp_s` reaches the driver (not inside a dropout)."""
+        return not any(f.kind == "dropout" and f.active(stamp_s) for f in self._faults)
+
+    def _inject(self, ranges: NDArray[np.float64], stamp_s: float) -> None:
+        """Apply the "nan" and "blocked" faults active at `stamp_s` to a scan, in place."""
+        for fault, mask in zip(self._faults, self._sector_masks, strict=True):
+            if not fault.active(stamp_s) or fault.kind == "dropout":
+                continue
+            value = math.nan if fault.kind == "nan" else -math.inf
+            if mask is None:
+                ranges[:] = value
+            else:
+                ranges[mask] = value
 
     def pose(self) -> Pose2D:
         """Lidar frame in the map frame (position of the scan origin, heading)."""
@@ -396,7 +441,9 @@ class PlanarLidar:
             stamp_s: simulated time of the scan, s.
 
         Returns:
-            `LaserScan` with the `LidarConfig` geometry, ranges in metres.
+            `LaserScan` with the `LidarConfig` geometry, ranges in metres (REP 117 values
+            for no return, too close and invalid), with the faults active at `stamp_s`
+            applied; a dropout does not stop this on-demand read (see `delivers`).
         """
         cfg = self.config
         state = p.getLinkState(self._body, self._link, physicsClientId=self._cid)
@@ -411,12 +458,15 @@ class PlanarLidar:
         fraction = np.fromiter(map(_FRACTION, hits), dtype=np.float64, count=n)
         hit = np.fromiter(map(_OBJECT, hits), dtype=np.int64, count=n) >= 0
         ranges = np.where(hit, fraction * cfg.range_max_m, np.inf)
-        ranges[ranges < cfg.range_min_m] = np.nan
+        ranges[ranges < cfg.range_min_m] = -np.inf  # REP 117: too close to measure
         if self._rng is not None:
             noise = self._rng.normal(0.0, cfg.noise_std_m, n)
             valid = np.isfinite(ranges)
             ranges[valid] = np.clip(ranges[valid] + noise[valid], cfg.range_min_m,
                                     cfg.range_max_m)
+        if self._faults:
+            self._inject(ranges, stamp_s)
         return LaserScan(stamp_s=stamp_s, angle_min=cfg.angle_min_rad,
                          angle_increment=cfg.angle_increment_rad, range_min=cfg.range_min_m,
                          range_max=cfg.range_max_m, ranges=ranges)
+

@@ -252,6 +252,96 @@ class LimitsConfig:
 
 
 @dataclass(frozen=True)
+class ShieldConfig:
+    """Motion shield and scan validity (SPEC 12): the safety layer after the shared controller.
+
+    Footprint: the rollator's rectangle in the robot frame (origin on the rear axle), x from
+    `footprint_rear_m` to `footprint_front_m`, y within +-`footprint_half_width_m`; the
+    defaults enclose the simulated i-Walk frame, handles and grips (`walker.sim.rollator_params`).
+    Braking model: after `latency_s` (sensing to command) and `drive_lag_s` (the drives'
+    velocity loop) the base slows at `brake_decel_mps2` and `brake_alpha_radps2`.
+    """
+
+    enabled: bool = True
+    footprint_front_m: float = 0.72
+    footprint_rear_m: float = -0.13
+    footprint_half_width_m: float = 0.28
+    clearance_margin_m: float = 0.10
+    turn_margin_m: float = 0.04
+    brake_decel_mps2: float = 1.0
+    brake_alpha_radps2: float = 2.0
+    latency_s: float = 0.05
+    drive_lag_s: float = 0.10
+    sample_step_m: float = 0.02
+    horizon_extra_s: float = 0.2
+    backing_max_m: float = 2.5
+    sector_half_angle_rad: float = 1.5708
+    min_valid_fraction: float = 0.5
+    max_too_close_fraction: float = 0.02
+    blind_clear_s: float = 0.25
+    unseen_range_m: float = 1.5
+    unseen_fill_beams: int = 2
+
+    def __post_init__(self) -> None:
+        _positive("shield", footprint_front_m=self.footprint_front_m,
+                  footprint_half_width_m=self.footprint_half_width_m,
+                  brake_decel_mps2=self.brake_decel_mps2,
+                  brake_alpha_radps2=self.brake_alpha_radps2, sample_step_m=self.sample_step_m,
+                  sector_half_angle_rad=self.sector_half_angle_rad)
+        _non_negative("shield", clearance_margin_m=self.clearance_margin_m,
+                      turn_margin_m=self.turn_margin_m, latency_s=self.latency_s,
+                      drive_lag_s=self.drive_lag_s, horizon_extra_s=self.horizon_extra_s,
+                      backing_max_m=self.backing_max_m, blind_clear_s=self.blind_clear_s,
+                      unseen_range_m=self.unseen_range_m)
+        if not self.footprint_rear_m < 0 < self.footprint_front_m:
+            raise ConfigError(
+                "shield needs footprint_rear_m < 0 < footprint_front_m (the rear axle is "
+                f"inside the footprint), got {self.footprint_rear_m!r}, {self.footprint_front_m!r}"
+            )
+        if self.turn_margin_m > self.clearance_margin_m:
+            raise ConfigError(
+                f"shield.turn_margin_m ({self.turn_margin_m!r}) must not exceed "
+                f"shield.clearance_margin_m ({self.clearance_margin_m!r})"
+            )
+        for name in ("min_valid_fraction", "max_too_close_fraction"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+                raise ConfigError(f"shield.{name} must be in [0, 1], got {v!r}")
+        if not (isinstance(self.unseen_fill_beams, int) and self.unseen_fill_beams >= 0):
+            raise ConfigError(
+                f"shield.unseen_fill_beams must be an integer >= 0, got {self.unseen_fill_beams!r}"
+            )
+
+
+@dataclass(frozen=True)
+class StatesConfig:
+    """State hysteresis and user authority (SPEC 13).
+
+    `min_dwell_s`: a state is kept at least this long; `confirm_s`: a new state must be seen
+    by the planner this long before it is taken. Normal <-> Assistive uses two thresholds:
+    Assistive is entered above `phi_assist_frac` (SPEC 8, T-38) and left below
+    `assist_exit_frac` (fractions of phi_max). Assistive engages only when the path of the
+    user's intention is blocked within `assist_horizon_m`. Damping moves between state values
+    in log space, a full change taking at most `damping_ramp_s`. In Idle the forward command is
+    capped at `idle_speed_cap_mps` (T-37 alone gives F / 1033 N·s/m, which a hard push raises).
+    """
+
+    min_dwell_s: float = 1.0
+    confirm_s: float = 0.3
+    assist_exit_frac: float = 0.07
+    assist_horizon_m: float = 4.0
+    damping_ramp_s: float = 0.5
+    idle_speed_cap_mps: float = 0.02
+
+    def __post_init__(self) -> None:
+        _non_negative("states", min_dwell_s=self.min_dwell_s, confirm_s=self.confirm_s,
+                      idle_speed_cap_mps=self.idle_speed_cap_mps,
+                      assist_exit_frac=self.assist_exit_frac,
+                      assist_horizon_m=self.assist_horizon_m,
+                      damping_ramp_s=self.damping_ramp_s)
+
+
+@dataclass(frozen=True)
 class LidarConfig:
     """Lidar geometry, Hokuyo UST-20LX by default (SPEC 11)."""
 
@@ -285,6 +375,16 @@ class WalkerConfig:
     damping: DampingConfig = field(default_factory=DampingConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
+    shield: ShieldConfig = field(default_factory=ShieldConfig)
+    states: StatesConfig = field(default_factory=StatesConfig)
+
+    def __post_init__(self) -> None:
+        if self.states.assist_exit_frac > self.shared.phi_assist_frac:
+            raise ConfigError(
+                f"states.assist_exit_frac ({self.states.assist_exit_frac!r}) must not exceed "
+                f"shared.phi_assist_frac ({self.shared.phi_assist_frac!r}): it is the lower "
+                "threshold of the hysteresis"
+            )
 
     @property
     def k_max(self) -> float:

@@ -21,6 +21,7 @@ Resolutions beyond SPEC, documented here because they decide behaviour:
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -31,20 +32,26 @@ from numpy.typing import NDArray
 from walker.admittance import Admittance
 from walker.bundle import PathBundle, make_bundle
 from walker.clustering import find_clusters
-from walker.config import BundleConfig, GridConfig, LimitsConfig, WalkerConfig
+from walker.config import BundleConfig, GridConfig, WalkerConfig
 from walker.errors import InputError
 from walker.grid import (
+    SURFACE_NUDGE_M,
     GridGeometry,
     LocalGrid,
     build_grid,
     first_collisions,
     make_geometry,
     map_points_in_robot,
+    scan_endpoints_of,
 )
+from walker.limits import CommandLimiter
 from walker.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.record import Cluster, ControllerRecord, LevelResult, Mode, State, WrenchInputs
-from walker.selection import ClusterVoter, classify
+from walker.scan_validity import BlindMonitor, ScanQuality, assess_scan
+from walker.selection import ClusterVoter, classify, closest_cluster
 from walker.shared_control import AngularCommand, angular_command, damping_for
+from walker.shield import MotionShield, ShieldResult
+from walker.state_gate import DampingRamp, StateGate
 from walker.wrench import WrenchProcessor
 
 
@@ -60,7 +67,14 @@ def planner_geometry(grid: GridConfig, bundle: BundleConfig) -> GridGeometry:
 
 @dataclass(frozen=True)
 class PlanResult:
-    """One planning cycle: the grid, the levels and the state with its chosen cluster."""
+    """One planning cycle: the grid, the levels and the state with its chosen cluster.
+
+    Attributes:
+        state: the state acted on (after the SPEC 13 hysteresis).
+        raw_state: the state the planner saw in this cycle (SPEC 8), before hysteresis.
+        blind: the lidar counted as blind (SPEC 12.2); the levels then hold no clusters.
+        quality: the scan's validity (REP 117 classes and the forward-sector fractions).
+    """
 
     grid: LocalGrid = field(repr=False)
     levels: tuple[LevelResult, ...]
@@ -69,6 +83,20 @@ class PlanResult:
     decided: bool
     decision_time_s: float | None
     turn_in_place_free: bool
+    raw_state: State = "normal"
+    blind: bool = False
+    quality: ScanQuality | None = field(default=None, repr=False)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The command of one cycle and how it was made (`Controller.decide`)."""
+
+    mode: Mode
+    angular: AngularCommand
+    requested: Command
+    shield: ShieldResult
+    command: Command
 
 
 def plan_levels(g: GridGeometry, grid: LocalGrid, config: WalkerConfig) -> tuple[LevelResult, ...]:
@@ -85,21 +113,14 @@ def plan_levels(g: GridGeometry, grid: LocalGrid, config: WalkerConfig) -> tuple
     return tuple(levels)
 
 
-def velocity_limits(cmd: Command, lim: LimitsConfig) -> Command:
-    """Clamp a command to the base's speed limits (SPEC 9: limits apply last)."""
-    return Command(
-        min(max(cmd.u_mps, -lim.u_max_mps), lim.u_max_mps),
-        min(max(cmd.omega_radps, -lim.omega_max_radps), lim.omega_max_radps),
-    )
-
-
 class Controller:
-    """The i-Walk controller (SPEC 1-9).
+    """The i-Walk controller (SPEC 1-9) with the safety layer (SPEC 12-13).
 
     Args:
         config: the full configuration (SPEC defaults if omitted).
         static_map_points_m: optional map-frame centres (n, 2) of a static map's occupied
-            cells; fused into the local grid whenever `step` is given a `map_pose`.
+            cells; fused into the local grid and the shield whenever `step` is given a
+            `map_pose`.
     """
 
     def __init__(
@@ -107,23 +128,35 @@ class Controller:
         config: WalkerConfig | None = None,
         static_map_points_m: NDArray[np.float64] | None = None,
     ) -> None:
-        self.config = config or WalkerConfig()
-        self.geometry = planner_geometry(self.config.grid, self.config.bundle)
+        self.config = cfg = config or WalkerConfig()
+        self.geometry = planner_geometry(cfg.grid, cfg.bundle)
         self._static_points = static_map_points_m
-        self.wrench = WrenchProcessor(self.config.wrench)
-        self.admittance = Admittance(self.config.admittance)
-        self.voter = ClusterVoter(self.config.voting, self.config.bundle.phi_max_rad)
+        self.wrench = WrenchProcessor(cfg.wrench)
+        self.admittance = Admittance(cfg.admittance)
+        self.voter = ClusterVoter(cfg.voting, cfg.bundle.phi_max_rad)
+        self.shield = MotionShield(cfg.shield, cfg.grid, cfg.limits.u_max_mps,
+                                   cfg.shared.backward_speed_limit_mps,
+                                   cfg.shared.turn_in_place_speed_mps)
+        self._shield_range = self.shield.scan_range_m
+        self.blind = BlindMonitor(cfg.shield)
+        self.gate = StateGate(cfg.states)
+        self.limiter = CommandLimiter(cfg.limits)
+        self.damping = DampingRamp(cfg.damping, cfg.states,
+                                   cfg.admittance.linear_damping_ns_per_m)
         self.reset()
 
     def reset(self) -> None:
         """Back to the state after construction (calibration is kept)."""
         self.admittance.reset()
         self.voter.reset()
+        self.shield.reset()
+        self.blind.reset()
+        self.gate.reset()
+        self.limiter.reset()
+        self.damping.reset(self.config.admittance.linear_damping_ns_per_m)
         self._plan: PlanResult | None = None
         self._last_scan_stamp: float | None = None
         self._yaw_since_plan = 0.0
-        self._damping = self.config.admittance.linear_damping_ns_per_m
-        self._last_cmd = Command(0.0, 0.0)
 
     def tare(self, left: list[Wrench], right: list[Wrench]) -> None:
         """Static bias and rest noise from wrenches recorded with hands off (SPEC 2, T-32)."""
@@ -133,35 +166,78 @@ class Controller:
     def last_plan(self) -> PlanResult | None:
         return self._plan
 
-    def plan(self, scan: LaserScan | None, phi_h: float, now_s: float,
-             map_pose: Pose2D | None = None) -> PlanResult:
-        """Run one planning cycle (grid, levels, clusters, state, voting) and keep it."""
+    def plan(self, scan: LaserScan, phi_h: float, now_s: float,
+             map_pose: Pose2D | None = None, odometry: Odometry | None = None) -> PlanResult:
+        """Run one planning cycle (validity, grid, levels, clusters, state, voting) and keep it.
+
+        Args:
+            scan: the new scan.
+            phi_h: the human intention angle (T-23), rad.
+            now_s: the cycle's time, s.
+            map_pose: the robot's pose in the static map, to fuse the map (optional).
+            odometry: the odometry at the scan, so the shield can carry the scan's points
+                along until the next one (None: the robot at the odometry origin).
+        """
+        cfg = self.config
         static = None
         if map_pose is not None and self._static_points is not None:
             static = map_points_in_robot(self._static_points, map_pose)
-        grid = build_grid(self.geometry, scan, static)
-        levels = plan_levels(self.geometry, grid, self.config)
+        quality = assess_scan(scan, cfg.grid, cfg.shield)
+        blind = self.blind.update(quality, scan.stamp_s)
+        # Returns inside the footprint are left out of both: they make the lidar blind, and the
+        # grid keeps the footprint free anyway.
+        points = scan_endpoints_of(scan, cfg.grid, quality.returns, nudge_m=SURFACE_NUDGE_M)
+        # The shield needs only the returns near enough to matter within one horizon.
+        near = (scan.ranges <= self._shield_range)[quality.returns]
+        self.shield.update_scan(points[near], scan, quality, odometry or Odometry(now_s), static)
+        grid = build_grid(self.geometry, scan, static, scan_points_m=points)
+        levels = plan_levels(self.geometry, grid, cfg)
+        if blind:
+            # Openings seen by a blind lidar are not openings (SPEC 12.2).
+            levels = tuple(dataclasses.replace(lv, clusters=()) for lv in levels)
         groups = tuple(level.clusters for level in levels)
-        phi_assist = self.config.shared.phi_assist_frac * self.config.bundle.phi_max_rad
-        state, chosen = classify(groups, phi_h, phi_assist)
+        raw, chosen = self._classify(groups, levels, phi_h)
+        state = self.gate.update(raw, now_s)
         decided, decision_time = False, None
         if state == "observing":
             outcome = self.voter.update(
                 groups, phi_h, now_s, turned_rad=self._yaw_since_plan,
-                vote=abs(phi_h) > self.config.voting.vote_phi_min_rad,
+                vote=abs(phi_h) > cfg.voting.vote_phi_min_rad,
             )
             levels = tuple(
-                LevelResult(lv.radius_m, lv.phis_rad, lv.reach_m, lv.free, g)
-                for lv, g in zip(levels, outcome.groups, strict=False)
+                dataclasses.replace(lv, clusters=g)
+                for lv, g in zip(levels, outcome.groups, strict=True)
             )
             chosen, decided = outcome.selected, outcome.decided
             decision_time = outcome.decision_time_s
-        elif self.voter.active:
-            self.voter.reset()
+        else:
+            if self.voter.active:
+                self.voter.reset()
+            if state == "idle":
+                chosen = None
+            elif raw != state:
+                # Held in Normal/Assistive while the planner sees otherwise: follow the opening
+                # nearest the intention, if any (none: the Idle command, SPEC 9).
+                chosen = closest_cluster([c for g in groups for c in g], phi_h)
         self._yaw_since_plan = 0.0
-        sweep_free = grid.obstacle_distance_m() > self.config.shared.turn_sweep_radius_m
-        self._plan = PlanResult(grid, levels, state, chosen, decided, decision_time, sweep_free)
+        sweep_free = grid.obstacle_distance_m() > cfg.shared.turn_sweep_radius_m
+        self._plan = PlanResult(grid, levels, state, chosen, decided, decision_time, sweep_free,
+                                raw_state=raw, blind=blind, quality=quality)
         return self._plan
+
+    def _classify(self, groups: tuple[tuple[Cluster, ...], ...],
+                  levels: tuple[LevelResult, ...], phi_h: float) -> tuple[State, Cluster | None]:
+        """SPEC 8 state with the SPEC 13 Normal/Assistive hysteresis and engagement test."""
+        cfg = self.config
+        engaged = self.gate.state == "assistive"
+        frac = cfg.states.assist_exit_frac if engaged else cfg.shared.phi_assist_frac
+        raw, chosen = classify(groups, phi_h, frac * cfg.bundle.phi_max_rad)
+        # The arc test decides engaging only: once guiding, the robot turns the user's arc
+        # off the obstacle, and leaving then would hand back control mid-manoeuvre.
+        if raw == "assistive" and not engaged and not intention_blocked(
+                levels, phi_h, cfg.states.assist_horizon_m):
+            raw = "normal"
+        return raw, chosen
 
     def step(
         self,
@@ -178,8 +254,8 @@ class Controller:
             left, right: the latest handle wrenches (sensor frames).
             scan: the latest scan, or None when there is no lidar; the planner runs only when
                 its stamp changes, so passing the same scan again reuses the last plan.
-            odometry: wheel odometry; its stamp is the step's time and its yaw rate is used to
-                follow clusters between scans.
+            odometry: wheel odometry; its stamp is the step's time, its yaw rate follows
+                clusters between scans and its pose carries the shield's points along.
             dt: time since the previous step, s (> 0).
             map_pose: the robot's pose in the static map, to fuse the map (optional).
 
@@ -194,37 +270,57 @@ class Controller:
 
         if not inputs.hands_on:
             self.admittance.reset()
-            return self._finish(odometry.stamp_s, inputs, "hands_off", Command(0.0, 0.0),
-                                0.0, 0.0, 0.0, 0.0, 0.0, planned=False)
+            zero = Command(0.0, 0.0)
+            decision = Decision("hands_off", AngularCommand(0.0, 0.0, 0.0, 0.0, 0.0, "hands_off"),
+                                zero, self.shield.limit(zero, odometry, dt, self.blind.blind),
+                                self.limiter.limit(zero, dt))
+            return self._finish(odometry.stamp_s, inputs, decision, 0.0, 0.0, 0.0,
+                                planned=False)
 
         pulling_back = inputs.force_n < 0 and self.admittance.u_d <= 0
-        damping = cfg.damping.normal_ns_per_m if (pulling_back and self._plan) else self._damping
+        damping = (cfg.damping.normal_ns_per_m if (pulling_back and self._plan)
+                   else self.damping.value)
         desired = self.admittance.step(inputs.force_n, inputs.torque_nm, damping, dt)
         u_d, omega_d = desired.u_d, desired.omega_d
         phi_h = cfg.k_max * omega_d
 
         planned = False
         if scan is not None and scan.stamp_s != self._last_scan_stamp:
-            self._check_scan(scan)
-            self.plan(scan, phi_h, odometry.stamp_s, map_pose)
+            self.plan(scan, phi_h, odometry.stamp_s, map_pose, odometry)
             self._last_scan_stamp = scan.stamp_s
             planned = True
 
         plan = self._plan
         if plan is None:
-            self._damping = cfg.admittance.linear_damping_ns_per_m
-            return self._finish(odometry.stamp_s, inputs, "free", Command(u_d, omega_d),
-                                u_d, omega_d, phi_h, 0.0, 0.0, planned=planned, dt=dt)
-        self._damping = damping_for(plan.state, cfg.damping)
-        mode, cmd, ang = self.command_for(plan, u_d, omega_d)
-        return self._finish(odometry.stamp_s, inputs, mode, cmd, u_d, omega_d, phi_h,
-                            ang.alpha, ang.beta, planned=planned, phi_shared=ang.phi_shared,
-                            kappa_shared=ang.kappa_shared, dt=dt)
+            self.damping.reset(cfg.admittance.linear_damping_ns_per_m)
+        else:
+            self.damping.step(damping_for(plan.state, cfg.damping), dt)
+        decision = self.decide(plan, u_d, omega_d, odometry, dt)
+        return self._finish(odometry.stamp_s, inputs, decision, u_d, omega_d, phi_h,
+                            planned=planned)
+
+    def decide(self, plan: PlanResult | None, u_d: float, omega_d: float,
+               odometry: Odometry, dt: float | None) -> Decision:
+        """SPEC 9 command, then the shield (SPEC 12), then the base limits.
+
+        This is the single-cycle entry point every runner shares: `step` calls it each
+        cycle, `walker plan` once (`dt = None`: no acceleration limit, no backing budget).
+        """
+        if plan is None:
+            mode: Mode = "free"
+            ang = AngularCommand(omega_d, 0.0, 0.0, 0.0, 0.0, "free")
+            requested = Command(u_d, omega_d)
+        else:
+            mode, requested, ang = self.command_for(plan, u_d, omega_d)
+        shielded = self.shield.limit(requested, odometry, dt or 0.0, self.blind.blind)
+        if shielded.blind and mode == "planner":
+            mode = "blind"
+        return Decision(mode, ang, requested, shielded, self.limiter.limit(shielded.command, dt))
 
     def command_for(
         self, plan: PlanResult, u_d: float, omega_d: float
     ) -> tuple[Mode, Command, AngularCommand]:
-        """SPEC 9 command for a plan and desired velocities, before the base limits.
+        """SPEC 9 command for a plan and desired velocities, before the shield and limits.
 
         Returns (mode, command, angular): `backward` when u_d < 0 (human omega, limited
         speed), else `planner` with T-28 (u_cmd = u_d) and the T-29 angular command.
@@ -235,35 +331,29 @@ class Controller:
         if u_d < 0:
             u = max(u_d, -self.config.shared.backward_speed_limit_mps)
             return "backward", Command(u, omega_d), ang
+        if plan.state == "idle":
+            # SPEC 13: Idle means "only turn in place" (thesis 6.2.4); T-37's F/b creep is
+            # capped so that a harder push does not creep faster.
+            return "planner", Command(min(u_d, self.config.states.idle_speed_cap_mps),
+                                      ang.omega_radps), ang
         return "planner", Command(u_d, ang.omega_radps), ang
-
-    def _check_scan(self, scan: LaserScan) -> None:
-        r = scan.ranges
-        if np.isnan(r).all():
-            raise InputError(f"scan at t={scan.stamp_s:.3f} s has no valid range (all NaN)")
 
     def _finish(
         self,
         stamp: float,
         inputs: WrenchInputs,
-        mode: Mode,
-        raw: Command,
+        decision: Decision,
         u_d: float,
         omega_d: float,
         phi_h: float,
-        alpha: float,
-        beta: float,
         planned: bool,
-        phi_shared: float = 0.0,
-        kappa_shared: float = 0.0,
-        dt: float | None = None,
     ) -> ControllerRecord:
-        cmd = self._limit(raw, dt)
         plan = self._plan
+        ang = decision.angular
         return ControllerRecord(
             stamp_s=stamp,
             state=plan.state if plan else "normal",
-            mode=mode,
+            mode=decision.mode,
             planned=planned,
             inputs=inputs,
             u_d=u_d,
@@ -273,27 +363,28 @@ class Controller:
             selected=plan.selected if plan else None,
             decided=plan.decided if plan else False,
             decision_time_s=plan.decision_time_s if plan else None,
-            alpha=alpha,
-            beta=beta,
-            phi_shared=phi_shared,
-            kappa_shared=kappa_shared,
-            damping_ns_per_m=self._damping,
-            command=cmd,
+            alpha=ang.alpha,
+            beta=ang.beta,
+            phi_shared=ang.phi_shared,
+            kappa_shared=ang.kappa_shared,
+            damping_ns_per_m=self.damping.value,
+            command=decision.command,
+            requested=decision.requested,
+            shield=decision.shield,
+            raw_state=plan.raw_state if plan else "normal",
+            blind=decision.shield.blind,
         )
 
-    def _limit(self, cmd: Command, dt: float | None) -> Command:
-        """Base velocity limits, then acceleration limits relative to the last command.
 
-        `dt = None` skips the acceleration limit: used for the hands-off stop, which must not
-        be slowed down.
-        """
-        lim = self.config.limits
-        limited = velocity_limits(cmd, lim)
-        u, w = limited.u_mps, limited.omega_radps
-        if dt is not None:
-            du = lim.accel_max_mps2 * dt
-            dw = lim.alpha_max_radps2 * dt
-            u = min(max(u, self._last_cmd.u_mps - du), self._last_cmd.u_mps + du)
-            w = min(max(w, self._last_cmd.omega_radps - dw), self._last_cmd.omega_radps + dw)
-        self._last_cmd = Command(u, w)
-        return self._last_cmd
+def intention_blocked(levels: tuple[LevelResult, ...], phi_h: float, horizon_m: float) -> bool:
+    """Whether the path of the user's intention meets an obstacle within `horizon_m` (SPEC 13).
+
+    On every level, the path closest to phi_h is the user's arc; it is blocked when it is cut
+    before `horizon_m` of arc length. Assistive guidance is for a user whose own arc runs into
+    something, not for one walking along a wall that the arc never meets.
+    """
+    for level in levels:
+        i = int(np.argmin(np.abs(level.phis_rad - phi_h)))
+        if not level.free[i] and level.reach_m[i] < horizon_m:
+            return True
+    return False

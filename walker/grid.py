@@ -173,20 +173,38 @@ def _lidar_in_robot(config: GridConfig) -> tuple[float, float, float]:
     return config.lidar_x_m, config.lidar_y_m, config.lidar_yaw_rad
 
 
-def scan_endpoints(scan: LaserScan, config: GridConfig) -> NDArray[np.float64]:
-    """Robot-frame points (n, 2) of the scan's valid returns (finite, within range limits)."""
+def returns_mask(scan: LaserScan) -> NDArray[np.bool_]:
+    """Beams that are returns (REP 117): finite, at least range_min and below range_max.
+
+    A reading at range_max means no return, as +inf does; below range_min (or -inf) the object
+    is too close to measure, and NaN is invalid: none of these is a point on an obstacle.
+    """
     r = scan.ranges
-    valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(r) & (r >= scan.range_min) & (r < scan.range_max)
+
+
+def scan_endpoints(scan: LaserScan, config: GridConfig) -> NDArray[np.float64]:
+    """Robot-frame points (n, 2) of the scan's returns (`returns_mask`)."""
+    return scan_endpoints_of(scan, config, returns_mask(scan), nudge_m=SURFACE_NUDGE_M)
+
+
+def scan_endpoints_of(scan: LaserScan, config: GridConfig, beams: NDArray[np.bool_],
+                      nudge_m: float = 0.0) -> NDArray[np.float64]:
+    """Robot-frame points (n, 2) of the chosen beams' ranges, pushed `nudge_m` along the beam.
+
+    The grid nudges by SURFACE_NUDGE_M: a return lies on the obstacle's surface, i.e. on a cell
+    boundary for walls aligned with the grid; 1 mm further along the beam it is inside the cell
+    it hit, whichever side. The shield takes the exact points.
+    """
     lx, ly, lyaw = _lidar_in_robot(config)
-    cos_a, sin_a = _beam_directions(scan.angle_min + lyaw, scan.angle_increment, scan.n_beams)
-    # A return lies on the obstacle's surface, i.e. on a cell boundary for walls aligned with
-    # the grid; 1 mm further along the beam it is inside the cell it hit, whichever side.
-    rv = r[valid] + SURFACE_NUDGE_M
-    return np.stack([lx + rv * cos_a[valid], ly + rv * sin_a[valid]], axis=1)
+    cos_a, sin_a = beam_directions(scan.angle_min + lyaw, scan.angle_increment, scan.n_beams)
+    rv = scan.ranges[beams] + nudge_m
+    return np.stack([lx + rv * cos_a[beams], ly + rv * sin_a[beams]], axis=1)
 
 
 @functools.lru_cache(maxsize=16)
-def _beam_directions(
+def beam_directions(
     angle_min: float, increment: float, n: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Unit vectors of a scan geometry; a lidar keeps one geometry, so this is computed once."""
@@ -208,15 +226,18 @@ def _seen_free(g: GridGeometry, scan: LaserScan) -> NDArray[np.bool_]:
     beam = np.rint((bearing - scan.angle_min) / scan.angle_increment).astype(np.int64)
     in_fov = (beam >= 0) & (beam < scan.n_beams)
     ranges = scan.ranges[np.clip(beam, 0, scan.n_beams - 1)]
-    # inf: free up to range_max; NaN: the beam tells nothing (comparison is False).
-    reach = np.where(np.isinf(ranges), scan.range_max, ranges)
-    return in_fov & (rng < reach - g.config.resolution_m)
+    # +inf: free up to range_max; -inf (too close) and NaN tell nothing (REP 117).
+    reach = np.where(ranges == np.inf, scan.range_max, ranges)
+    reach = np.where(reach < scan.range_min, 0.0, reach)
+    with np.errstate(invalid="ignore"):
+        return in_fov & (rng < reach - g.config.resolution_m)
 
 
 def build_grid(
     g: GridGeometry,
     scan: LaserScan | None,
     static_map_points_m: NDArray[np.float64] | None = None,
+    scan_points_m: NDArray[np.float64] | None = None,
 ) -> LocalGrid:
     """Build the cycle's local grid from a scan and, optionally, static-map obstacles.
 
@@ -225,9 +246,12 @@ def build_grid(
         scan: the latest scan (None: map only).
         static_map_points_m: robot-frame centres (n, 2) of static-map occupied cells, already
             transformed by the known pose (see `map_points_in_robot`).
+        scan_points_m: the scan's return points if already computed (`scan_endpoints`).
     """
     parts = []
-    if scan is not None:
+    if scan_points_m is not None:
+        parts.append(scan_points_m)
+    elif scan is not None:
         parts.append(scan_endpoints(scan, g.config))
     if static_map_points_m is not None and static_map_points_m.size:
         parts.append(static_map_points_m)

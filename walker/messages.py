@@ -52,8 +52,9 @@ class LaserScan:
     """A planar lidar scan with the fields of `sensor_msgs/LaserScan`.
 
     Beam i points at `angle_min + i * angle_increment` (rad, lidar frame, counter-clockwise).
-    `ranges` holds metres; `inf` means no return within range_max (free along the beam), NaN
-    means an invalid reading (ignored). Values below range_min are treated as invalid.
+    `ranges` holds metres with the REP 117 meanings (`walker.scan_validity`): `inf` (or a value
+    at range_max) is no return within range (free along the beam), `-inf` (or a value below
+    range_min) an object too close to measure, NaN an invalid reading.
     """
 
     stamp_s: float
@@ -76,9 +77,11 @@ class LaserScan:
             raise InputError(
                 f"scan needs 0 <= range_min < range_max, got {self.range_min}, {self.range_max}"
             )
-        if np.any(r < 0):
-            i = int(np.flatnonzero(r < 0)[0])
-            raise InputError(f"scan range {i} is negative ({r[i]}); use inf or NaN for no data")
+        negative = np.isfinite(r) & (r < 0)
+        if negative.any():
+            i = int(np.flatnonzero(negative)[0])
+            raise InputError(f"scan range {i} is negative ({r[i]}); REP 117 uses -inf for too "
+                             "close, inf for no return and NaN for an invalid reading")
         if self.intensities is not None:
             inten = np.asarray(self.intensities, dtype=np.float64)
             if inten.shape != r.shape:

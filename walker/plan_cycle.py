@@ -6,17 +6,19 @@ command for the given intention (u_d, omega_d), with the base's velocity limits.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from walker.config import WalkerConfig
-from walker.controller import Controller, PlanResult, velocity_limits
+from walker.controller import Controller, Decision, PlanResult
 from walker.errors import InputError
 from walker.maps import OccupancyMap, load_map, shipped_map
-from walker.messages import Command, LaserScan, Pose2D
+from walker.messages import Command, LaserScan, Odometry, Pose2D
 from walker.raycast import cast_scan, lidar_pose_in_map
 from walker.shared_control import AngularCommand, damping_for
+from walker.shield import ShieldResult
 
 
 @dataclass(frozen=True)
@@ -34,10 +36,12 @@ class PlanReport:
     angular: AngularCommand
     command: Command
     damping_ns_per_m: float
+    decision: Decision
 
     def to_json(self) -> dict[str, Any]:
         """The CONTRACTS.md `walker plan --json` object (extra keys allowed)."""
         sel = self.plan.selected
+        q = self.plan.quality
         return {
             "state": self.plan.state,
             "levels": [
@@ -73,7 +77,36 @@ class PlanReport:
             "alpha": self.angular.alpha,
             "beta": self.angular.beta,
             "phi_shared": self.angular.phi_shared,
+            "mode": self.decision.mode,
+            "blind": self.plan.blind,
+            "scan": {
+                "valid_fraction": q.valid_fraction if q else 1.0,
+                "too_close_fraction": q.too_close_fraction if q else 0.0,
+            },
+            "requested": {"u_cmd": self.decision.requested.u_mps,
+                          "omega_cmd": self.decision.requested.omega_radps},
+            "shield": shield_json(self.decision.shield),
         }
+
+
+def shield_json(r: ShieldResult) -> dict[str, Any]:
+    """What the shield did, as strict JSON (SPEC 12.1).
+
+    Distances beyond the shield's horizon have no number: `contact_distance_m` is then null
+    with `contact_in_horizon: false`, `clearance_m` null with `clearance_in_reach: false`, and
+    `speed_limit_mps` null with `limited: false`.
+    """
+    return {
+        "reason": r.reason,
+        "limited": math.isfinite(r.speed_limit_mps),
+        "scale": r.scale,
+        "speed_limit_mps": r.speed_limit_mps if math.isfinite(r.speed_limit_mps) else None,
+        "contact_in_horizon": math.isfinite(r.contact_distance_m),
+        "contact_distance_m": (r.contact_distance_m if math.isfinite(r.contact_distance_m)
+                               else None),
+        "clearance_in_reach": math.isfinite(r.clearance_m),
+        "clearance_m": r.clearance_m if math.isfinite(r.clearance_m) else None,
+    }
 
 
 def resolve_map(name_or_path: str | Path) -> Path:
@@ -116,8 +149,8 @@ def plan_on_map(
     controller = Controller(config)
     phi_h = config.k_max * omega_d
     plan = controller.plan(scan, phi_h, now_s=0.0)
-    _, raw, angular = controller.command_for(plan, u_d, omega_d)
-    command = velocity_limits(raw, config.limits)
+    decision = controller.decide(plan, u_d, omega_d, Odometry(0.0), dt=None)
+    angular, command = decision.angular, decision.command
     return PlanReport(
         map_path=path,
         occ_map=occ_map,
@@ -130,4 +163,5 @@ def plan_on_map(
         angular=angular,
         command=command,
         damping_ns_per_m=damping_for(plan.state, config.damping),
+        decision=decision,
     )

@@ -7,19 +7,23 @@ radians in the robot frame (x forward, y left), speeds m/s and rad/s, forces N, 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from walker.messages import Command
 
+if TYPE_CHECKING:
+    from walker.shield import ShieldResult
+
 State = Literal["normal", "observing", "assistive", "idle"]
 STATES: tuple[State, ...] = ("normal", "observing", "assistive", "idle")
 
-Mode = Literal["planner", "free", "backward", "hands_off"]
-"""How the command was made: `planner` (SPEC 8-9 on a scan), `free` (no scan yet: pure
-admittance), `backward` (u_d < 0: human controls omega, speed limited), `hands_off` (zero)."""
+Mode = Literal["planner", "free", "backward", "hands_off", "blind"]
+"""How the command was made: `planner` (SPEC 8-9 on a scan), `free` (no scan yet: admittance,
+with no forward motion until a scan arrives), `backward` (u_d < 0: human controls omega, speed
+limited), `hands_off` (zero), `blind` (the lidar is blind, SPEC 12.2: no forward motion)."""
 
 
 @dataclass(frozen=True)
@@ -118,8 +122,14 @@ class ControllerRecord:
         decision_time_s: seconds from entering Observing to the decision, if decided.
         alpha, beta: T-26/T-27 and T-30 weights used for the command (0 when not in S1).
         phi_shared, kappa_shared: T-25 shared angle and its curvature.
-        damping_ns_per_m: linear damping set for the next admittance step (T-37).
-        command: the velocity command after limits.
+        damping_ns_per_m: linear damping set for the next admittance step (T-37, ramped as
+            SPEC 13 says).
+        command: the velocity command after the shield and the base limits.
+        requested: the SPEC 9 command before the shield.
+        shield: what the motion shield did (SPEC 12): reason, speed limit, distance to
+            contact, clearance; None only in records built by hand.
+        raw_state: the planner's own state this cycle, before the SPEC 13 hysteresis.
+        blind: the lidar counted as blind (SPEC 12.2).
     """
 
     stamp_s: float
@@ -140,6 +150,10 @@ class ControllerRecord:
     kappa_shared: float
     damping_ns_per_m: float
     command: Command
+    requested: Command | None = None
+    shield: ShieldResult | None = None
+    raw_state: State = "normal"
+    blind: bool = False
 
     @property
     def clusters(self) -> tuple[Cluster, ...]:

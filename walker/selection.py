@@ -19,7 +19,7 @@ from walker.record import Cluster, State
 _TIE = 1e-9
 
 
-def _closest(clusters: list[Cluster] | tuple[Cluster, ...], phi: float) -> Cluster | None:
+def closest_cluster(clusters: list[Cluster] | tuple[Cluster, ...], phi: float) -> Cluster | None:
     """Cluster whose phi_C is nearest `phi`; ties go to the farther level (more look-ahead)."""
     if not clusters:
         return None
@@ -37,7 +37,7 @@ def classify(
     if any(len(g) > 1 for g in groups):
         return "observing", None
     candidates = [c for g in groups for c in g]
-    chosen = _closest(candidates, phi_h)
+    chosen = closest_cluster(candidates, phi_h)
     if chosen is None:
         return "idle", None
     if abs(chosen.phi_rad) <= phi_assist_rad:
@@ -202,17 +202,17 @@ class ClusterVoter:
             runner = max((v for tid, v in every if tid != c.track_id), default=0.0)
             if c.votes >= cfg.min_votes and c.votes >= cfg.lead_ratio * runner:
                 qualified.append(c)
-        winner = _closest(qualified, phi_h)
+        winner = closest_cluster(qualified, phi_h)
         assert self._start_s is not None
         if winner is None and now_s - self._start_s >= cfg.timeout_s:
-            winner = _closest(leaders, phi_h) or self._provisional(tracked)
+            winner = closest_cluster(leaders, phi_h) or self._provisional(tracked)
         if winner is not None:
             self._decided_id = winner.track_id
             self._decision_time = now_s - self._start_s
 
     @staticmethod
     def _provisional(tracked: list[list[Cluster]]) -> Cluster | None:
-        return _closest([c for g in tracked for c in g], 0.0)
+        return closest_cluster([c for g in tracked for c in g], 0.0)
 
     def _select(self, tracked: list[list[Cluster]], phi_h: float) -> Cluster | None:
         every = [c for g in tracked for c in g]
@@ -221,11 +221,11 @@ class ClusterVoter:
                 if c.track_id == self._decided_id:
                     return c
             # The decided opening left the view: follow what is nearest the intention.
-            return _closest(every, phi_h)
+            return closest_cluster(every, phi_h)
         leaders = self._leaders(tracked)
         if leaders:
             best = max(c.votes for c in leaders)
-            return _closest([c for c in leaders if c.votes == best], phi_h)
+            return closest_cluster([c for c in leaders if c.votes == best], phi_h)
         return self._provisional(tracked)
 
 
@@ -238,4 +238,4 @@ def branch_of(phi_rad: float, straight_band_rad: float) -> str:
     return "straight"
 
 
-__all__ = ["classify", "vote_value", "ClusterVoter", "VoteOutcome", "branch_of"]
+__all__ = ["classify", "closest_cluster", "vote_value", "ClusterVoter", "VoteOutcome", "branch_of"]

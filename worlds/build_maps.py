@@ -11,7 +11,8 @@ further out are unknown, as in a GMapping map. All geometry lies on the 0.05 m g
 boundaries fall exactly on the numbers below and hand-computed ranges hold.
 
 The rollator is about 0.7 m wide and the controller inflates obstacles by 0.35 m (SPEC 5), so a
-2.0 m corridor leaves a 0.6 m wide band for the robot's centre, and a 0.9 m door 0.2 m.
+2.0 m corridor leaves a 1.3 m wide band for the robot's centre, a 1.8 m corridor 1.1 m, and a
+0.9 m door 0.2 m.
 """
 
 from __future__ import annotations
@@ -83,6 +84,13 @@ CORRIDOR_BOXES: tuple[Rect, ...] = (
     (8.0, -1.5, 8.6, -0.1),
     (12.0, 0.1, 12.6, 1.5),
 )
+
+# --- corridor_end: a 1.8 m corridor closed by an end wall (walking into a dead end).
+DEAD_END_CORRIDOR: Rect = (0.0, -0.9, 8.0, 0.9)  # free 8 m x 1.8 m; end wall face at x = 8
+
+# --- pillar: a hall with one pillar on the x axis, straight ahead of a robot at the origin.
+PILLAR_HALL: Rect = (-2.0, -5.0, 12.0, 5.0)  # free 14 m x 10 m
+PILLAR: Rect = (4.0, -0.15, 4.3, 0.15)  # 0.3 m square, its face towards the origin at x = 4
 
 
 @dataclass(frozen=True)
@@ -195,6 +203,14 @@ def corridor_obstacles() -> Layout:
     return Layout(free=(OBSTACLE_CORRIDOR,), obstacles=CORRIDOR_BOXES)
 
 
+def corridor_end() -> Layout:
+    return Layout(free=(DEAD_END_CORRIDOR,))
+
+
+def pillar() -> Layout:
+    return Layout(free=(PILLAR_HALL,), obstacles=(PILLAR,))
+
+
 MAPS: dict[str, Callable[[], Layout]] = {
     "open_hall": open_hall,
     "straight_wall": straight_wall,
@@ -203,6 +219,8 @@ MAPS: dict[str, Callable[[], Layout]] = {
     "doorway": doorway,
     "lab": lab,
     "corridor_obstacles": corridor_obstacles,
+    "corridor_end": corridor_end,
+    "pillar": pillar,
 }
 
 

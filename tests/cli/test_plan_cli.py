@@ -25,8 +25,9 @@ EXPECTED = [
     ("corridor_obstacles", "1.0,0,0", "normal"),
     ("corridor_obstacles", "6.5,0,0", "idle"),
     # omega_d = 0.1 gives phi_h = 0.12, which makes the near cluster at +0.22 rad the closer
-    # one in the lab: assistive. Straight intention picks the far, straight opening: normal.
-    ("lab", "3,2.5,0", "assistive"),
+    # one in the lab, but the user's own arc is free for 4 m: Assistive does not engage
+    # (SPEC 13), the state is Normal.
+    ("lab", "3,2.5,0", "normal"),
 ]
 
 
@@ -48,12 +49,19 @@ def test_plan_json_contract_on_every_shipped_map(map_name, pose, state):
         for c in lv["clusters"]:
             assert set(c) >= {"phi_rad", "span_m", "kappa", "kappa_min", "kappa_max"}
     assert set(d["command"]) == {"u_cmd", "omega_cmd"}
-    assert d["command"]["u_cmd"] == pytest.approx(0.4)
+    # Idle caps the forward speed at 0.02 m/s (SPEC 13).
+    assert d["requested"]["u_cmd"] == pytest.approx(0.02 if d["state"] == "idle" else 0.4)
+    # The command is the request unless the shield limits it (SPEC 12: fronts 0.08 m from the
+    # wall in open_hall at 9.2 and straight_wall at 1.2 get no forward speed).
+    shield = d["shield"]
+    expected = shield["speed_limit_mps"] if shield["limited"] else d["requested"]["u_cmd"]
+    assert d["command"]["u_cmd"] == pytest.approx(expected)
     damping = {"normal": 26.33, "assistive": 26.33, "observing": 56.33, "idle": 1033.33}
     assert d["damping"]["linear_ns_per_m"] == damping[d["state"]]
     if d["state"] == "idle":
         assert d["selected"] is None
-        assert d["command"]["omega_cmd"] == pytest.approx(0.06)
+        assert d["requested"]["omega_cmd"] == pytest.approx(0.06)
+        assert abs(d["command"]["omega_cmd"]) <= 0.06 + 1e-12
     else:
         assert set(d["selected"]) >= {"level_radius_m", "phi_rad", "span_m", "kappa"}
 
@@ -132,3 +140,27 @@ def test_unknown_command_is_one_line():
     assert result.exit_code == 2
     assert result.stderr.strip().splitlines() == [
         "error: No such command 'bogus'. (see 'walker --help')"]
+
+
+@pytest.mark.parametrize("x", [1.55, 1.65, 1.75])
+def test_lidar_inside_a_wall_is_blind_and_gives_no_forward_speed(x):
+    # straight_wall: wall at x in [2.0, 2.2]; the lidar sits 0.4 m ahead of the axle, so the
+    # axle is free at these poses while the lidar is at or inside the wall.
+    d = plan_json("--map", "straight_wall", "--pose", f"{x},0,0", "--u-d", "1.0")
+    assert d["blind"] and d["mode"] == "blind" and d["shield"]["reason"] == "blind"
+    # Blind drops the clusters (idle, whose forward speed is capped at 0.02 m/s, SPEC 13);
+    # the shield then allows none.
+    assert d["state"] == "idle" and d["requested"]["u_cmd"] == pytest.approx(0.02)
+    assert d["command"]["u_cmd"] == 0.0
+
+
+def test_plan_slows_along_the_arc_before_an_obstacle():
+    # pillar: a 0.3 m pillar with its face at x = 4.0 and openings on both sides (observing:
+    # the robot steers round it). The front, 0.72 m ahead of the axle at x = 3.52, is 0.48 m
+    # from the pillar; the shield slows the command and keeps its arc (SPEC 12.1).
+    d = plan_json("--map", "pillar", "--pose", "2.8,0,0", "--u-d", "1.0")
+    assert d["state"] == "observing" and d["shield"]["reason"] == "limited"
+    req, cmd = d["requested"], d["command"]
+    assert 0.0 < cmd["u_cmd"] < req["u_cmd"]
+    assert cmd["omega_cmd"] / cmd["u_cmd"] == pytest.approx(req["omega_cmd"] / req["u_cmd"])
+    assert d["shield"]["clearance_m"] == pytest.approx(0.48, abs=0.01)

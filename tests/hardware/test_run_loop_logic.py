@@ -18,9 +18,9 @@ from walker.config import LimitsConfig
 from walker.controller import Controller
 from walker.errors import ConfigError, HardwareError
 from walker.hardware.interfaces import SensorCounters
+from walker.limits import CommandLimiter
 from walker.messages import Command, LaserScan, Odometry, Wrench
 from walker.runtime.loop import (
-    CommandLimiter,
     ControlLoop,
     LoopConfig,
     SafetyConfig,

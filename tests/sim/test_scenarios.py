@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from walker.config import WalkerConfig
 from walker.sim.harness import TRACE_FIELDS, SimRun
 from walker.sim.scenario import builtin_scenarios, find_scenario
 
@@ -33,7 +34,13 @@ def test_the_shipped_set_is_complete():
     assert find_scenario("t-junction").name == "t-junction-left"
 
 
-@pytest.mark.parametrize("name", sorted(SCENARIOS))
+# The push-into-wall family (25 runs of one shape) is represented by two of its members; the
+# ones beyond the rollator's traction tip over by design (tests/sim/test_safety_scenarios.py).
+CONTRACT_SCENARIOS = sorted(n for n in SCENARIOS if not n.startswith("push-into-wall-")) + [
+    "push-into-wall-10n-0deg", "push-into-wall-25n-60deg"]
+
+
+@pytest.mark.parametrize("name", CONTRACT_SCENARIOS)
 def test_contract(name):
     result = SimRun(SCENARIOS[name].with_duration(2.0), seed=3).run()
     d = result.to_json()
@@ -93,6 +100,29 @@ def test_wall_diagonal_torque_guidance_wins():
     assert o.collisions == 0 and r.trace["x"].max() < 2.0 - 0.3
 
 
+RAMP_S = WalkerConfig().states.damping_ramp_s
+
+
+def held_for(trace, mask, seconds):
+    """Ticks of `mask` that have been in it for at least `seconds` (the damping ramp's time)."""
+    n = int(round(seconds * 100.0))
+    run_length = np.zeros(mask.size, dtype=int)
+    count = 0
+    for i, m in enumerate(mask):
+        count = count + 1 if m else 0
+        run_length[i] = count
+    return run_length > n
+
+
+def damping_is_ramped(trace):
+    """No damping step exceeds the SPEC 13 log-space rate (26.33 to 1033.33 in RAMP_S)."""
+    ratio = np.abs(np.diff(np.log(trace["damping"])))
+    dt = np.diff(trace["t"])
+    rate = math.log(1033.33 / 26.33) / RAMP_S
+    # Pulling back uses the Normal damping directly (SPEC 9): none of these runs pulls back.
+    return bool(np.all(ratio <= rate * dt + 1e-9))
+
+
 @pytest.mark.parametrize("name, branch, exit_", [("t-junction-left", "left", "left_exit"),
                                                  ("t-junction-right", "right", "right_exit")])
 def test_t_junction(name, branch, exit_):
@@ -101,8 +131,9 @@ def test_t_junction(name, branch, exit_):
     assert o.success, o.failures
     assert "observing" in o.states_visited
     tr = r.trace
-    observing = tr["state"] == 1
-    assert np.allclose(tr["damping"][observing], 56.33)
+    observing = held_for(tr, tr["state"] == 1, RAMP_S)
+    assert observing.any() and np.allclose(tr["damping"][observing], 56.33)
+    assert damping_is_ramped(tr)
     assert o.decision["branch"] == branch and o.exit == exit_ and o.collisions == 0
 
 
@@ -112,7 +143,8 @@ def test_near_wall_idle_then_turn_in_place():
     assert o.success, o.failures
     tr = r.trace
     idle = tr["state"] == 3
-    assert np.allclose(tr["damping"][idle], 1033.33)
+    assert np.allclose(tr["damping"][held_for(tr, idle, RAMP_S)], 1033.33)
+    assert damping_is_ramped(tr)
     # In idle, omega_cmd = 0.6 omega_d (after the acceleration limit has caught up).
     settled = idle & (np.abs(tr["omega_cmd"] - 0.6 * tr["omega_d"]) < 1e-9)
     assert settled.sum() > 0.5 * idle.sum()

@@ -38,8 +38,12 @@ def test_scan_validation():
     grip = Wrench(0.0, (0.0, 4.0, 0.0))
     for _ in range(30):
         c.step(grip, grip, None, Odometry(0.0), 0.01)
-    with pytest.raises(InputError, match="no valid range"):
-        c.step(grip, grip, all_nan, Odometry(0.3), 0.01)
+    # An all-NaN scan is a blind lidar (SPEC 12.2), not an error: no forward motion.
+    push = Wrench(0.0, (0.0, 4.0, 20.0))
+    for i in range(30):
+        rec = c.step(push, push, all_nan, Odometry(0.3 + 0.01 * i), 0.01)
+        assert rec.mode == "blind" and rec.blind and rec.command.u_mps == 0.0
+    assert rec.u_d > 0.05 and rec.shield.reason == "blind"
 
 
 def test_hands_off_gives_zero(driver):
@@ -56,7 +60,8 @@ def test_free_mode_is_pure_admittance(driver):
     # u = 20/33.33 * (1 - exp(-33.33*0.01/24.03)) = 0.0082659
     assert rec.mode == "free"
     assert rec.u_d == pytest.approx(20 / 33.33 * (1 - math.exp(-33.33 * 0.01 / 24.03)), rel=1e-9)
-    assert rec.command.u_mps == pytest.approx(rec.u_d)
+    # Without a scan nothing is known ahead: the shield allows no forward motion (SPEC 12.2).
+    assert rec.command.u_mps == 0.0 and rec.shield.reason == "no_scan"
 
 
 def test_wall_ahead_is_idle_and_stops(driver, make_box_map):
@@ -102,6 +107,7 @@ def test_commands_stay_within_limits(pushes):
         assert abs(cmd.omega_radps) <= cfg.limits.omega_max_radps + 1e-12
         adm = cfg.admittance
         assert -adm.v_max_backward_mps - 1e-12 <= rec.u_d <= adm.v_max_forward_mps + 1e-12
-        if prev is not None:
-            assert abs(cmd.u_mps - prev.u_mps) <= cfg.limits.accel_max_mps2 * 0.01 + 1e-12
+        if prev is not None and cmd.u_mps * prev.u_mps >= 0:
+            # Speeding up is limited; slowing down never is (SPEC 9, walker.limits).
+            assert abs(cmd.u_mps) - abs(prev.u_mps) <= cfg.limits.accel_max_mps2 * 0.01 + 1e-12
         prev = cmd

@@ -15,8 +15,8 @@ from walker.maps import OccupancyMap, load_map, save_map, shipped_map, shipped_m
 from walker.messages import Pose2D
 from walker.worlds import build_maps
 
-SHIPPED = ["corridor_obstacles", "crossroads", "doorway", "lab", "open_hall", "straight_wall",
-           "t_junction"]
+SHIPPED = ["corridor_end", "corridor_obstacles", "crossroads", "doorway", "lab", "open_hall",
+           "pillar", "straight_wall", "t_junction"]
 
 
 def write_pgm(path: Path, rows: list[list[int]], maxval: int = 255, ascii_: bool = False,
@@ -542,6 +542,13 @@ GEOMETRY = {
                            ((4.3, 0.09), "free"), ((4.3, 0.11), "occ"), ((8.3, -0.11), "occ"),
                            ((8.3, -0.09), "free"), ((12.3, 0.11), "occ"), ((15.99, 0.0), "free"),
                            ((16.01, 0.0), "occ")],
+    "corridor_end": [((1.0, 0.0), "free"), ((7.99, 0.0), "free"), ((8.01, 0.0), "occ"),
+                     ((4.0, 0.89), "free"), ((4.0, 0.91), "occ"), ((4.0, -0.91), "occ"),
+                     ((0.01, 0.0), "free"), ((-0.01, 0.0), "occ"), ((4.0, 1.11), "unknown")],
+    "pillar": [((0.0, 0.0), "free"), ((3.99, 0.0), "free"), ((4.01, 0.0), "occ"),
+               ((4.29, 0.14), "occ"), ((4.31, 0.0), "free"), ((4.15, 0.16), "free"),
+               ((4.15, -0.16), "free"), ((11.99, 0.0), "free"), ((12.01, 0.0), "occ"),
+               ((-2.01, 0.0), "occ"), ((0.0, 5.01), "occ")],
 }
 
 

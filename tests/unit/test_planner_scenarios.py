@@ -82,6 +82,12 @@ def test_idle_damping_brings_a_moving_user_down(driver):
     d.grip()
     assert d.push(20.0, seconds=3.0)[-1].u_d > 0.4
     d.pose = Pose2D(9.2, 0.0, 0.0)
-    records = d.push(10.0, seconds=0.5)
-    # 10 N on 1033.33 N·s/m settles at 0.0097 m/s, within a few 23 ms time constants.
+    records = d.push(10.0, seconds=1.5)
+    # The front is 0.08 m from the wall, inside the 0.10 m stop margin: the shield stops the
+    # robot in the first cycle, whatever the state and its damping (SPEC 12).
+    assert all(r.command.u_mps == 0.0 for r in records)
+    assert records[0].shield.reason == "stop"
+    # Idle is taken after confirm_s (0.3 s), then the damping ramps up within 0.5 s; 10 N on
+    # 1033.33 N·s/m then settles at 0.0097 m/s within a few 23 ms time constants.
+    assert records[-1].state == "idle" and records[-1].damping_ns_per_m == pytest.approx(1033.33)
     assert records[-1].u_d < 0.01

@@ -62,6 +62,7 @@ from walker.config import LimitsConfig
 from walker.controller import Controller
 from walker.errors import ConfigError, HardwareError, InputError
 from walker.hardware.interfaces import SensorCounters
+from walker.limits import CommandLimiter
 from walker.messages import Command, Odometry, Wrench
 from walker.record import ControllerRecord
 from walker.runtime.robot_io import RobotIO, SupportsGroundTruth
@@ -144,43 +145,6 @@ class LoopConfig:
                               f"{self.align_margin_s!r}")
 
 
-def _ramp(target: float, last: float, step: float) -> float:
-    """Move from `last` towards `target` by at most `step`, except towards zero (free)."""
-    if target * last >= 0 and abs(target) <= abs(last):
-        return target  # slowing down or stopping: immediate
-    base = 0.0 if target * last < 0 else last  # a sign change: the stop part is free
-    return min(max(target, base - step), base + step)
-
-
-class CommandLimiter:
-    """Speed limits, then acceleration limits on speeding up only (module docstring).
-
-    Args:
-        limits: the base's limits (m/s, rad/s, m/s², rad/s²).
-    """
-
-    def __init__(self, limits: LimitsConfig) -> None:
-        self.limits = limits
-        self._last = _ZERO
-
-    @property
-    def last(self) -> Command:
-        return self._last
-
-    def reset(self) -> None:
-        self._last = _ZERO
-
-    def limit(self, command: Command, dt: float) -> Command:
-        """The command after limits, given the time since the last one (s)."""
-        lim = self.limits
-        u = min(max(command.u_mps, -lim.u_max_mps), lim.u_max_mps)
-        w = min(max(command.omega_radps, -lim.omega_max_radps), lim.omega_max_radps)
-        u = _ramp(u, self._last.u_mps, lim.accel_max_mps2 * dt)
-        w = _ramp(w, self._last.omega_radps, lim.alpha_max_radps2 * dt)
-        self._last = Command(u, w)
-        return self._last
-
-
 @dataclass(frozen=True)
 class TimingStats:
     """Percentiles of a timing series, milliseconds."""
@@ -217,6 +181,10 @@ class SafetyCounters:
         safety_stops: zero commands forced by a rule: F/T stale events, hands-off stops, faults.
         input_errors: cycles the controller refused its inputs (zero command).
         log_errors: run log writes that failed (the run goes on).
+        shield_interventions: times the motion shield (SPEC 12) began to limit the command.
+        shield_cycles: cycles in which it limited the command.
+        blind_cycles: cycles with the lidar blind (SPEC 12.2).
+        state_switches: changes of the controller's state between cycles.
     """
 
     ft_dropped_nan: int = 0
@@ -229,6 +197,10 @@ class SafetyCounters:
     safety_stops: int = 0
     input_errors: int = 0
     log_errors: int = 0
+    shield_interventions: int = 0
+    shield_cycles: int = 0
+    blind_cycles: int = 0
+    state_switches: int = 0
 
 
 @dataclass(frozen=True)
@@ -248,6 +220,10 @@ class CycleStatus:
         command: the command sent, after the safety rules and the limits.
         gate: the safety rule that changed the command, or None.
         ft_age_s, lidar_age_s: age of the newest F/T frame (the older side) and scan, s.
+        shield: what the motion shield did (SPEC 12.1 reasons; "-" when not stepped).
+        blind: the lidar counted as blind (SPEC 12.2).
+        clearance_m: the shield's footprint-to-obstacle distance at the last scan (inf: none
+            within reach).
     """
 
     cycle: int
@@ -265,6 +241,9 @@ class CycleStatus:
     gate: Gate | None
     ft_age_s: float
     lidar_age_s: float
+    shield: str = "-"
+    blind: bool = False
+    clearance_m: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -286,6 +265,9 @@ class LoopResult:
         states_visited: controller states in order, consecutive repeats removed.
         time_in_state_s: seconds per controller state.
         max_u_cmd_mps, min_u_cmd_mps, max_abs_omega_cmd_radps: extremes of the commands sent.
+        min_lidar_clearance_m: the smallest footprint-to-obstacle distance the shield measured
+            in the scans (inf: nothing within its reach; JSON gives the reach instead, with
+            `min_lidar_clearance_beyond_reach: true`).
         shutdown: the shutdown steps done, in order ("zero", "disable", "close", "log"); a step
             that failed is listed as "<step> failed: <why>".
         device_counters: the IO's sensor health counters at the end.
@@ -309,6 +291,8 @@ class LoopResult:
     min_u_cmd_mps: float
     max_abs_omega_cmd_radps: float
     shutdown: tuple[str, ...]
+    min_lidar_clearance_m: float = math.inf
+    clearance_reach_m: float = 0.0
     device_counters: dict[str, SensorCounters] = field(default_factory=dict)
     log_counts: dict[str, int] = field(default_factory=dict)
 
@@ -333,6 +317,14 @@ class LoopResult:
             "max_u_cmd_mps": self.max_u_cmd_mps,
             "min_u_cmd_mps": self.min_u_cmd_mps,
             "max_abs_omega_cmd_radps": self.max_abs_omega_cmd_radps,
+            "state_switches_per_min": (self.safety.state_switches / (self.duration_s / 60.0)
+                                       if self.duration_s > 0 else 0.0),
+            "blind_time_s": self.safety.blind_cycles / self.rate_hz,
+            "shield_time_s": self.safety.shield_cycles / self.rate_hz,
+            "min_lidar_clearance_m": (self.min_lidar_clearance_m
+                                      if math.isfinite(self.min_lidar_clearance_m)
+                                      else self.clearance_reach_m),
+            "min_lidar_clearance_beyond_reach": not math.isfinite(self.min_lidar_clearance_m),
             "shutdown": list(self.shutdown),
             "device_counters": {k: asdict(v) for k, v in self.device_counters.items()},
             "log_counts": dict(self.log_counts),
@@ -592,6 +584,9 @@ class ControlLoop:
         states: list[str] = []
         time_in_state: dict[str, float] = {}
         max_u, min_u, max_w = 0.0, 0.0, 0.0
+        last_state: str | None = None
+        shielding = False
+        min_clear = math.inf
 
         fault: str | None = None
         reason: StopReason = "stopped"
@@ -743,6 +738,17 @@ class ControlLoop:
                     if not states or states[-1] != rec.state:
                         states.append(rec.state)
                     time_in_state[rec.state] = time_in_state.get(rec.state, 0.0) + dt
+                    if last_state is not None and rec.state != last_state:
+                        counters.state_switches += 1
+                    last_state = rec.state
+                    sh = rec.shield
+                    if sh is not None:
+                        if sh.intervened:
+                            counters.shield_cycles += 1
+                            counters.shield_interventions += not shielding
+                        shielding = sh.intervened
+                        min_clear = min(min_clear, sh.clearance_m)
+                    counters.blind_cycles += rec.blind
                 max_u = max(max_u, cmd.u_mps)
                 min_u = min(min_u, cmd.u_mps)
                 max_w = max(max_w, abs(cmd.omega_radps))
@@ -755,7 +761,10 @@ class ControlLoop:
                     hands_on=rec.inputs.hands_on if rec else False,
                     damping_ns_per_m=rec.damping_ns_per_m if rec else math.nan,
                     controller_command=raw, command=cmd, gate=gate,
-                    ft_age_s=ft_age, lidar_age_s=lidar_age)
+                    ft_age_s=ft_age, lidar_age_s=lidar_age,
+                    shield=rec.shield.reason if rec and rec.shield else "-",
+                    blind=rec.blind if rec else False,
+                    clearance_m=rec.shield.clearance_m if rec and rec.shield else math.inf)
                 self.status = status
                 if self._on_cycle is not None:
                     self._on_cycle(status)
@@ -790,4 +799,5 @@ class ControlLoop:
             work=TimingStats.of(works), latency=TimingStats.of(latencies),
             overruns=overruns, safety=counters, states_visited=tuple(states),
             time_in_state_s=time_in_state, max_u_cmd_mps=max_u, min_u_cmd_mps=min_u,
-            max_abs_omega_cmd_radps=max_w, shutdown=tuple(shutdown))
+            max_abs_omega_cmd_radps=max_w, shutdown=tuple(shutdown),
+            min_lidar_clearance_m=min_clear, clearance_reach_m=ctl.shield.reach_m)

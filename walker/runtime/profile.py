@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
+import math
 import os
 import re
 from collections.abc import Mapping
@@ -236,6 +237,33 @@ class LimitsProfile:
 
 
 @dataclass(frozen=True)
+class BrakingProfile:
+    """How this base stops: the motion shield's braking model (SPEC 12.1).
+
+    Attributes:
+        latency_s: sensing to command at the drives, s.
+        drive_lag_s: the drives' velocity loop, s.
+        decel_mps2, alpha_radps2: the deceleration the base is sure to reach against the
+            user's push, m/s² and rad/s².
+    """
+
+    latency_s: float = 0.05
+    drive_lag_s: float = 0.10
+    decel_mps2: float = 1.0
+    alpha_radps2: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("latency_s", "drive_lag_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"braking.{name} must be a number >= 0, got {v!r}")
+        for name in ("decel_mps2", "alpha_radps2"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"braking.{name} must be a number > 0, got {v!r}")
+
+
+@dataclass(frozen=True)
 class RobotProfile:
     """Everything `walker run --hardware` needs to know about one rollator."""
 
@@ -246,6 +274,7 @@ class RobotProfile:
     drive: DriveProfile = field(default_factory=DriveProfile)
     geometry: GeometryProfile = field(default_factory=GeometryProfile)
     limits: LimitsProfile = field(default_factory=LimitsProfile)
+    braking: BrakingProfile = field(default_factory=BrakingProfile)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
 
     def controller_config(self, base: WalkerConfig | None = None) -> WalkerConfig:
@@ -253,14 +282,20 @@ class RobotProfile:
 
         The IO delivers wrenches in the canonical handle frame (push `fz`, grip `fy`, both
         positive: `walker.runtime.robot_io`), so the wrench section gets that mapping and the
-        handle offset; the grid gets the lidar mounting and the limits this profile's.
+        handle offset; the grid gets the lidar mounting, the limits and the shield's braking
+        model this profile's.
         """
         cfg = base or WalkerConfig()
         wrench = dataclasses.replace(cfg.wrench, push_axis="fz", grip_axis="fy", push_sign=1.0,
                                      handle_offset_m=self.geometry.handle_offset_m)
         grid = dataclasses.replace(cfg.grid, lidar_x_m=self.lidar.x_m, lidar_y_m=self.lidar.y_m,
                                    lidar_yaw_rad=self.lidar.yaw_rad)
-        return dataclasses.replace(cfg, wrench=wrench, grid=grid, limits=self.limits.base())
+        b = self.braking
+        shield = dataclasses.replace(cfg.shield, latency_s=b.latency_s, drive_lag_s=b.drive_lag_s,
+                                     brake_decel_mps2=b.decel_mps2,
+                                     brake_alpha_radps2=b.alpha_radps2)
+        return dataclasses.replace(cfg, wrench=wrench, grid=grid, limits=self.limits.base(),
+                                   shield=shield)
 
 
 def substitute_env(data: Any, env: Mapping[str, str], where: str = "profile") -> Any:

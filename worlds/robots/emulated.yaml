@@ -54,6 +54,12 @@ limits:
   alpha_max_radps2: 3.0
   max_wheel_speed_radps: 12.0
 
+braking:                 # the motion shield's braking model (docs/SPEC.md 12.1)
+  latency_s: 0.05        # sensing to command at the drives
+  drive_lag_s: 0.10      # the drives' velocity loop
+  decel_mps2: 1.0        # deceleration the base reaches for sure, against the user's push
+  alpha_radps2: 2.0
+
 safety:
   ft_stale_s: 0.030
   lidar_stale_s: 0.150
