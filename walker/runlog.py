@@ -126,7 +126,11 @@ def record_json(rec: ControllerRecord, extra: dict[str, Any] | None = None) -> d
     `tau_h` (N·m), `hands_on`, `hands_on_left`, `hands_on_right`, `damping` (N·s/m, for the next
     step), `alpha`, `beta`, `phi_shared`, `kappa_shared`, `selected` (cluster or null),
     `levels` (per level: `radius_m`, `n_paths`, `n_free`, `clusters` with their votes),
-    `decided`, `decision_time_s`; then the keys of `extra` (e.g. the safety gate of the loop).
+    `decided`, `decision_time_s`, `raw_state` (the planner's state before the SPEC 13
+    hysteresis), `blind` (SPEC 12.2), `u_req`, `omega_req` (the command before the shield) and
+    `shield` (`{reason, scale, speed_limit_mps, contact_distance_m, clearance_m}`, SPEC 12.1;
+    distances beyond the shield's horizon or reach are null); then the keys of `extra` (e.g.
+    the safety gate of the loop).
     """
     inputs = rec.inputs
     out: dict[str, Any] = {
@@ -157,7 +161,18 @@ def record_json(rec: ControllerRecord, extra: dict[str, Any] | None = None) -> d
         ],
         "decided": rec.decided,
         "decision_time_s": _num(rec.decision_time_s),
+        "raw_state": rec.raw_state,
+        "blind": rec.blind,
     }
+    if rec.requested is not None:
+        out["u_req"] = _num(rec.requested.u_mps)
+        out["omega_req"] = _num(rec.requested.omega_radps)
+    if rec.shield is not None:
+        sh = rec.shield
+        out["shield"] = {"reason": sh.reason, "scale": _num(sh.scale),
+                         "speed_limit_mps": _num(sh.speed_limit_mps),
+                         "contact_distance_m": _num(sh.contact_distance_m),
+                         "clearance_m": _num(sh.clearance_m)}
     if extra:
         out.update(extra)
     return out

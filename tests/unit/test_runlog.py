@@ -154,6 +154,10 @@ def test_topics_types_counts_and_values(tmp_path):
         assert [len(lv["clusters"]) for lv in obj["levels"]] == \
             [len(lv.clusters) for lv in rec.levels]
         assert obj["gate"] == "none"
+        # What the safety layer did is in the log too (SPEC 12-13).
+        assert obj["blind"] is rec.blind and obj["raw_state"] == rec.raw_state
+        assert obj["shield"]["reason"] == rec.shield.reason
+        assert obj["u_req"] == rec.requested.u_mps
     last = json.loads(data["/walker/record"][-1][1].data)
     assert last["hands_on"] is True and len(last["levels"]) == 2
     assert all("votes" in c for lv in last["levels"] for c in lv["clusters"])
