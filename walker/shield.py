@@ -214,7 +214,6 @@ class MotionShield:
                        + u_fast * config.horizon_extra_s + 0.2)
         self._region = _unseen_region(config, u_fast)
         rel = self._region - np.array([grid.lidar_x_m, grid.lidar_y_m])
-        self._region_range = np.hypot(rel[:, 0], rel[:, 1])
         self._region_bearing = np.arctan2(rel[:, 1], rel[:, 0]) - grid.lidar_yaw_rad
         self.reset()
 
@@ -250,7 +249,8 @@ class MotionShield:
         """Take the obstacle points of a new scan (robot frame at the scan's odometry pose).
 
         Args:
-            points_m: the scan's return points in the robot frame (`shield_points`).
+            points_m: the scan's returns in the robot frame (those within `scan_range_m` of
+                the lidar are enough).
             scan: the scan, for its unseen space.
             quality: its validity.
             odometry: the odometry at the scan.
