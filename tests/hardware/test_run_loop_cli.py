@@ -87,7 +87,7 @@ def test_sigterm_zero_disable_close_and_a_readable_log(emu, tmp_path):
     proc = spawn(emu, "--duration", "30", "--json", "--log", str(log))
     try:
         push_and_wait_moving(emu, proc)
-        time.sleep(1.2)  # a flush of the log
+        time.sleep(2.5)  # a flush of the log, and > 100 frames even on a busy machine
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=15)
     finally:
@@ -111,7 +111,7 @@ def test_killed_process_the_device_watchdog_stops_the_wheels(emu, tmp_path):
     proc = spawn(emu, "--duration", "30", "--log", str(log))
     try:
         push_and_wait_moving(emu, proc)
-        time.sleep(1.6)  # the log is flushed every second of run time: two flushes by now
+        time.sleep(3.0)  # the log is flushed every second of run time: two flushes by now
         assert min(emu.drive.speeds) > 500
         proc.send_signal(signal.SIGKILL)
         killed = time.monotonic()
