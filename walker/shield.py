@@ -43,7 +43,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from walker.config import GridConfig, ShieldConfig
-from walker.messages import Command, LaserScan, Odometry
+from walker.grid import map_points_in_robot
+from walker.messages import Command, LaserScan, Odometry, Pose2D
 from walker.scan_validity import ScanQuality
 
 ShieldReason = Literal[
@@ -303,13 +304,10 @@ class MotionShield:
         dth = odometry.yaw_rad - th0
         if dth == 0.0 and odometry.x_m == x0 and odometry.y_m == y0:
             return self._points
-        c0, s0 = math.cos(th0), math.sin(th0)
-        dxw, dyw = odometry.x_m - x0, odometry.y_m - y0
-        # The robot's displacement in the scan-time robot frame, then the inverse transform.
-        dx, dy = c0 * dxw + s0 * dyw, -s0 * dxw + c0 * dyw
-        c, s = math.cos(dth), math.sin(dth)
-        px, py = self._points[:, 0] - dx, self._points[:, 1] - dy
-        return np.stack([c * px + s * py, -s * px + c * py], axis=1)
+        # The robot now, as a pose in the scan-time robot frame; its points are then those of a
+        # map seen from that pose.
+        now = map_points_in_robot(np.array([[odometry.x_m, odometry.y_m]]), Pose2D(x0, y0, th0))
+        return map_points_in_robot(self._points, Pose2D(now[0, 0], now[0, 1], dth))
 
     def limit(self, cmd: Command, odometry: Odometry, dt: float, blind: bool) -> ShieldResult:
         """The command after the shield (see the module doc for the rules)."""
