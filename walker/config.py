@@ -324,6 +324,9 @@ class StatesConfig:
     user's intention is blocked within `assist_horizon_m`. Damping moves between state values
     in log space, a full change taking at most `damping_ramp_s`. In Idle the forward command is
     capped at `idle_speed_cap_mps` (T-37 alone gives F / 1033 N·s/m, which a hard push raises).
+    While the user's arc is still blocked, Assistive hands back to Normal only after the planner
+    has seen Normal for `assist_release_s`, so one guidance episode covers a run of obstacles a
+    second apart.
     """
 
     min_dwell_s: float = 1.0
@@ -332,9 +335,11 @@ class StatesConfig:
     assist_horizon_m: float = 4.0
     damping_ramp_s: float = 0.5
     idle_speed_cap_mps: float = 0.02
+    assist_release_s: float = 2.0
 
     def __post_init__(self) -> None:
         _non_negative("states", min_dwell_s=self.min_dwell_s, confirm_s=self.confirm_s,
+                      assist_release_s=self.assist_release_s,
                       idle_speed_cap_mps=self.idle_speed_cap_mps,
                       assist_exit_frac=self.assist_exit_frac,
                       assist_horizon_m=self.assist_horizon_m,

@@ -197,7 +197,8 @@ class Controller:
             levels = tuple(dataclasses.replace(lv, clusters=()) for lv in levels)
         groups = tuple(level.clusters for level in levels)
         raw, chosen = self._classify(groups, levels, phi_h)
-        state = self.gate.update(raw, now_s)
+        arc_blocked = intention_blocked(levels, phi_h, cfg.states.assist_horizon_m)
+        state = self.gate.update(raw, now_s, arc_blocked=arc_blocked)
         decided, decision_time = False, None
         if state == "observing":
             outcome = self.voter.update(

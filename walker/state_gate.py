@@ -5,7 +5,11 @@ cluster's span or angle sits at a threshold, and the damping (T-37) flips with i
 steady it:
 
 * `StateGate`: a new state must be seen for `confirm_s` before it is taken, and a state is
-  kept for at least `min_dwell_s`. Safety does not wait for either: the shield acts on every
+  kept for at least `min_dwell_s`. Assistive -> Normal waits `assist_release_s` instead of
+  `confirm_s` while the user's arc still meets an obstacle: in a corridor of obstacles a second
+  apart, the raw state leaves Assistive between them, and following it would switch the
+  guidance off and on at every obstacle. A user whose arc is clear gets Normal back at once.
+  Safety does not wait for either: the shield acts on every
   cycle whatever the state.
 * `DampingRamp`: the linear damping moves to the state's value in log space (the values span
   26 to 1033 N·s/m), a full change between the extreme values taking `damping_ramp_s`.
@@ -33,8 +37,12 @@ class StateGate:
         self._candidate_since_s = 0.0
         self.switches = 0
 
-    def update(self, raw: State, now_s: float) -> State:
-        """Feed one planning cycle's raw state; returns the state to act on."""
+    def update(self, raw: State, now_s: float, arc_blocked: bool = False) -> State:
+        """Feed one planning cycle's raw state; returns the state to act on.
+
+        `arc_blocked`: the user's intended arc meets an obstacle within the horizon (SPEC 13);
+        it holds Assistive against a raw Normal for `assist_release_s`.
+        """
         if self.state is None:
             self.state, self._since_s = raw, now_s
             return raw
@@ -43,7 +51,10 @@ class StateGate:
             return self.state
         if raw != self._candidate:
             self._candidate, self._candidate_since_s = raw, now_s
-        if (now_s - self._candidate_since_s >= self._cfg.confirm_s - 1e-9
+        confirm_s = self._cfg.confirm_s
+        if self.state == "assistive" and raw == "normal" and arc_blocked:
+            confirm_s = max(confirm_s, self._cfg.assist_release_s)
+        if (now_s - self._candidate_since_s >= confirm_s - 1e-9
                 and now_s - self._since_s >= self._cfg.min_dwell_s - 1e-9):
             self.state, self._since_s = raw, now_s
             self._candidate = None
