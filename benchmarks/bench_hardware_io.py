@@ -21,32 +21,27 @@ import argparse
 import json
 import math
 import multiprocessing
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "hardware"))
-
-from emulators.scip import (  # noqa: E402
+from walker.hardware.emulators.scip import (
     data_block,
     encode_ranges_mm,
     encode_value,
     line_checksum,
     synthetic_room,
 )
-from emulators.sensone import SensONEEmulator, encode_frame  # noqa: E402
-
-from walker.hardware.hokuyo import (  # noqa: E402
+from walker.hardware.emulators.sensone import SensONEEmulator, encode_frame
+from walker.hardware.hokuyo import (
     ScipSplitter,
     decode_ranges,
     decode_scip,
     parse_message,
     ranges_to_metres,
 )
-from walker.hardware.sensone import Gen0StreamParser, SensONEReader  # noqa: E402
-from walker.messages import LaserScan  # noqa: E402
+from walker.hardware.sensone import Gen0StreamParser, SensONEReader
+from walker.messages import LaserScan
 
 
 def percentiles_us(samples: list[float]) -> dict[str, float]:
@@ -56,9 +51,6 @@ def percentiles_us(samples: list[float]) -> dict[str, float]:
 
 
 def _emulator_process(conn, stop, lifetime_s: float) -> None:
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "hardware"))
-    from emulators.sensone import SensONEEmulator
-
     emu = SensONEEmulator(force_n=(1.0, 2.0, 3.0), max_lifetime_s=lifetime_s)
     emu.record_write_times = True
     with emu:

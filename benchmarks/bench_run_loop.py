@@ -24,7 +24,7 @@ switch interval 0.5 ms) and, for comparison, without alignment and with Python's
 switch interval.
 
 Run: `python benchmarks/bench_run_loop.py [--seconds S] [--same-process] [--json]`. Needs
-pyserial and a source checkout (the emulators live in tests/hardware/emulators/).
+pyserial (the emulators are `walker.hardware.emulators`).
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ from typing import Any
 import numpy as np
 
 from walker.controller import Controller
-from walker.runtime.emulation import ROOM_M, EmulatedRobot, load_emulator
+from walker.hardware.emulators import roboclaw, scip, sensone
+from walker.runtime.emulation import ROOM_M, EmulatedRobot
 from walker.runtime.hardware_io import HardwareIO
 from walker.runtime.loop import ControlLoop, CycleStatus, LoopConfig
 from walker.runtime.profile import load_profile
@@ -49,7 +50,6 @@ CMD_SET_SERIAL_TIMEOUT = 14
 
 def _sensors(conn: Any, stop: Any, armed: Any, lifetime_s: float) -> None:
     """Child process: both handle sensors and the scripted user (from arming on)."""
-    sensone = load_emulator("sensone")
     left = sensone.SensONEEmulator(max_lifetime_s=lifetime_s)
     right = sensone.SensONEEmulator(max_lifetime_s=lifetime_s)
     left.record_write_times = True
@@ -68,7 +68,6 @@ def _sensors(conn: Any, stop: Any, armed: Any, lifetime_s: float) -> None:
 
 def _lidar(conn: Any, stop: Any, lifetime_s: float) -> None:
     """Child process: the SCIP server (encoding a scan costs it milliseconds of Python)."""
-    scip = load_emulator("scip")
     with scip.ScipEmulator(lambda t: scip.synthetic_room(t, **ROOM_M),
                            max_lifetime_s=lifetime_s) as lidar:
         conn.send({"WALKER_LIDAR_HOST": str(lidar.host), "WALKER_LIDAR_PORT": str(lidar.port)})
@@ -77,7 +76,6 @@ def _lidar(conn: Any, stop: Any, lifetime_s: float) -> None:
 
 def _drive(conn: Any, stop: Any, armed: Any, lifetime_s: float) -> None:
     """Child process: the RoboClaw; tells the sensors' process when the loop arms."""
-    roboclaw = load_emulator("roboclaw")
     with roboclaw.RoboClawEmulator(max_lifetime_s=lifetime_s) as drive:
         conn.send({"WALKER_DRIVE_PORT": drive.port})
         while not stop.wait(0.005):

@@ -1,11 +1,14 @@
 """`walker run`: the controller in real time on the robot or on the simulator (SPEC 1, 11).
 
 `walker run --hardware --robot PROFILE` drives a real rollator through the robot profile's
-devices (`walker.runtime.hardware_io`); `--emulate` starts the protocol emulators of a source
-checkout in this process and uses `worlds/robots/emulated.yaml`, so the whole chain can be
-tried without hardware. Without `--hardware` the same loop runs the PyBullet rollator in real
-time with a scripted user walking ahead (`walker.runtime.sim_io`; PyBullet's GUI when a
-DISPLAY is set, unless `--headless`).
+devices (`walker.runtime.hardware_io`); `--emulate` starts the protocol emulators
+(`walker.hardware.emulators`) in this process and uses `worlds/robots/emulated.yaml`, so the
+whole chain can be tried without hardware. Without `--hardware` the same loop runs the
+PyBullet rollator in real time with a scripted user walking ahead (`walker.runtime.sim_io`;
+PyBullet's GUI when a DISPLAY is set, unless `--headless`); `--scenario NAME` takes a
+scenario's map, start and user instead. `--clock sim` runs that loop on simulated time, as fast
+as the machine goes: exactly what `walker sim NAME` runs, so both send the same commands bit for
+bit for the same seed.
 
 Start-up asks the user to take their hands off the handles before the tare (hardware only);
 `--yes` skips the question, and without a terminal on stdin (CI) `--yes` is required. While it
@@ -149,7 +152,7 @@ def run_command(
     robot: Annotated[str | None, typer.Option("--robot", help="Robot profile YAML, or a "
                                               "shipped one (iwalk, emulated).")] = None,
     emulate: Annotated[bool, typer.Option("--emulate", help="With --hardware: start the "
-                                          "protocol emulators of a source checkout and use "
+                                          "protocol emulators in this process and use "
                                           "emulated.yaml.")] = False,
     params: Annotated[Path | None, typer.Option("--params", help="Admittance params.yaml "
                                                 "(walker identify --out).")] = None,
@@ -165,13 +168,32 @@ def run_command(
                                            "a DISPLAY is set.")] = False,
     map_name: Annotated[str, typer.Option("--map", help="Simulator: shipped map name or map "
                                           "YAML.")] = "open_hall",
-    seed: Annotated[int, typer.Option("--seed", help="Simulator: noise seed.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", help="Simulator: seed of the noise and, "
+                                      "with --scenario, of the randomised user (as walker "
+                                      "sim --seed).")] = 0,
+    scenario: Annotated[str | None, typer.Option("--scenario", help="Simulator: run this "
+                                                 "scenario's map, start and user (walker sim "
+                                                 "--list) instead of --map.")] = None,
+    clock: Annotated[str, typer.Option("--clock", help="Simulator: 'real' paces it to the "
+                                       "wall clock; 'sim' runs on simulated time as fast as "
+                                       "it goes, the loop walker sim runs (needs "
+                                       "--scenario).")] = "real",
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout, "
                                           "nothing else.")] = False,
 ) -> None:
     """Run the controller in real time on the robot (--hardware) or on the simulator."""
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise typer.BadParameter("must be a positive number of seconds", param_hint="--duration")
+    if clock not in ("real", "sim"):
+        raise typer.BadParameter(f"must be 'real' or 'sim', got {clock!r}", param_hint="--clock")
+    if hardware and (scenario is not None or clock != "real"):
+        raise typer.BadParameter("--scenario and --clock are for the simulator, not --hardware",
+                                 param_hint="--scenario" if scenario else "--clock")
+    if clock == "sim" and scenario is None:
+        raise typer.BadParameter("--clock sim needs --scenario NAME (walker sim --list)",
+                                 param_hint="--clock")
+    if seed < 0:
+        raise typer.BadParameter(f"must be >= 0, got {seed}", param_hint="--seed")
     if emulate and not hardware:
         raise typer.BadParameter("--emulate needs --hardware", param_hint="--emulate")
     if robot is not None and not hardware:
@@ -192,6 +214,7 @@ def run_command(
         config = apply_params(config, params)
 
     emulated: Any = None
+    make_loop: Any = None
     try:
         if hardware:
             from walker.runtime.hardware_io import HardwareIO
@@ -210,15 +233,38 @@ def run_command(
             title = f"walker run: {profile.name}"
             if emulate:
                 title += " (emulators in this process)"
+        elif clock == "sim":
+            from walker.sim.battery import randomised
+            from walker.sim.env import SimEnv
+            from walker.sim.harness import SIM_SAFETY, build_sim_loop
+            from walker.sim.scenario import find_scenario
+
+            sc = randomised(find_scenario(scenario or ""), seed)
+            env = SimEnv(sc)
+
+            def make_loop(log: Any, on_armed: Any) -> ControlLoop:
+                return build_sim_loop(env, config, seed, log=log, on_armed=on_armed)[2]
+
+            io = None
+            safety = SIM_SAFETY
+            map_name = sc.map
+            title = f"walker run: simulator, {sc.name} on simulated time"
         else:
             from walker.runtime.sim_io import SimIO
 
             gui = bool(os.environ.get("DISPLAY")) and not headless
-            io = SimIO(map_name=map_name, gui=gui, seed=seed)
+            sc = None
+            if scenario is not None:
+                from walker.sim.battery import randomised
+                from walker.sim.scenario import find_scenario
+
+                sc = randomised(find_scenario(scenario), seed)
+                map_name = sc.map
+            io = SimIO(map_name=map_name, gui=gui, seed=seed, scenario=sc)
             safety = SafetyConfig()
-            title = f"walker run: simulator ({map_name})"
+            title = f"walker run: simulator ({sc.name if sc else map_name})"
         result = _run(io, config, safety, log, overwrite_log, duration, yes or not hardware,
-                      emulated, title, as_json, err)
+                      emulated, title, as_json, err, make_loop=make_loop)
     finally:
         if emulated is not None:
             emulated.stop()
@@ -228,8 +274,9 @@ def run_command(
             "emulated": bool(emulate), "log": str(log) if log is not None else None,
             **result.to_json()}
     if not hardware:
-        data["sim"] = {"map": map_name, "seed": seed, "slip_s": io.slip_s,
-                       "physics_rate": io.real_time_factor()}
+        data["sim"] = {"map": map_name, "seed": seed, "scenario": scenario, "clock": clock}
+        if clock == "real":
+            data["sim"].update(slip_s=io.slip_s, physics_rate=io.real_time_factor())
     if as_json:
         typer.echo(json.dumps(data, allow_nan=False))
     else:
@@ -241,7 +288,9 @@ def run_command(
 
 def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | None,
          overwrite: bool, duration: float | None, yes: bool, emulated: Any, title: str,
-         as_json: bool, err: Any) -> LoopResult:
+         as_json: bool, err: Any, make_loop: Any = None) -> LoopResult:
+    """Run the loop (`make_loop(log, on_armed)` builds it; default: over `io`) with signals
+    and the live view."""
     from walker.controller import Controller
 
     run_log = None
@@ -262,8 +311,11 @@ def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | No
                         transient=True)
             live.start()
 
-    loop = ControlLoop(io, Controller(config), safety=safety, limits=config.limits, log=run_log,
-                       on_armed=on_armed)
+    if make_loop is not None:
+        loop = make_loop(run_log, on_armed)
+    else:
+        loop = ControlLoop(io, Controller(config), safety=safety, log=run_log,
+                           on_armed=on_armed)
     stop = threading.Event()
     flag = {"prompting": False}
 

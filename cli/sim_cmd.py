@@ -140,6 +140,8 @@ def _safety_rows(d: dict) -> list[tuple[str, str]]:  # type: ignore[type-arg]
         ("shield", f"{d['shield_interventions']} intervention(s), {d['shield_time_s']:.1f} s"),
         ("shield reasons", reasons),
         ("blind time", f"{d['blind_time_s']:.1f} s"),
+        ("loop gates", ", ".join(f"{k} {v}" for k, v in d.get("gates", {}).items()
+                                 if k in ("ft_stale", "lidar_stale", "hands_off")) or "-"),
         ("state switches", f"{d['state_switches']} ({d['state_switches_per_min']:.1f} / min)"),
         ("user overridden", f"{d['override_time_s']:.1f} s"),
         ("max speed near obstacle",
@@ -220,7 +222,7 @@ def run(
     console = Console(stderr=True)
     try:
         if as_json:
-            result = sim.run(logger.tick if logger else None)
+            result = sim.run(log=logger)
         else:
             result = _run_live(sim, console, logger)
     finally:
@@ -253,23 +255,21 @@ def _run_live(sim, console: Console, logger):  # type: ignore[no-untyped-def]
     with Live(Group(Table(), progress), console=console, refresh_per_second=8,
               transient=False) as live:
         def on_tick(tick):  # type: ignore[no-untyped-def]
-            if logger is not None:
-                logger.tick(tick)
             now = time.perf_counter()
             if now - state["last"] >= 0.1:
                 state["last"] = now
                 progress.update(task, completed=tick.t_s)
                 live.update(Group(live_table(tick), progress))
 
-        result = sim.run(on_tick)
+        result = sim.run(on_tick, log=logger)
         progress.update(task, completed=sim.scenario.duration_s)
     return result
 
 
 def _open_log(directory: Path):  # type: ignore[no-untyped-def]
-    from walker.sim.sim_log import SimLogger
+    from walker.runlog import RunLog
 
-    return SimLogger(directory)
+    return RunLog(directory)
 
 
 @app.command("battery")
@@ -335,19 +335,20 @@ def battery_tables(rows, title: str) -> tuple[Table, Table]:  # type: ignore[no-
     """Outcome and safety, one line per scenario each: two narrow tables rather than one
     that wraps on an 80-column terminal."""
     outcome = _scenario_table(
-        title, ("success", "coll.", CLEARANCE_HEADER, "decision\nmed/p90 (s)", "RTF"),
+        title, ("success", "coll.", "gates", CLEARANCE_HEADER, "decision\nmed/p90 (s)", "RTF"),
         wrap=(CLEARANCE_HEADER,))
     safety = _scenario_table(
         "safety",
         ("near\nmisses", "shield", "blind\n(s)", "switch/\nmin", "overr.\n(s)", "v near\n(m/s)"),
         caption="coll.: collisions; near misses: episodes below 0.15 m; shield: "
-                "interventions; switch/min: state switches per minute, median/max; overr.: "
+                "interventions; gates: stops by the loop's gates (stale F/T or lidar, hands "
+                "off); switch/min: state switches per minute, median/max; overr.: "
                 "the user's torque overruled; v near: max speed within 0.5 m. Counts and "
                 "times are sums over the runs.")
     for r in rows:
         style = "green" if r.successes == r.runs else "red"
         outcome.add_row(
-            r.scenario, f"[{style}]{r.successes}/{r.runs}[/]", str(r.collisions),
+            r.scenario, f"[{style}]{r.successes}/{r.runs}[/]", str(r.collisions), str(r.gate_stops),
             f"nothing within {r.clearance_search_m:g} m" if r.min_clearance_beyond_search
             else f"{r.min_clearance_m:.3f}",
             "-" if r.decision_time_median_s is None else

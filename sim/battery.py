@@ -86,6 +86,8 @@ class BatteryRow:
     state_switches_per_min_max: float = 0.0
     override_time_s: float = 0.0
     max_speed_near_obstacle_mps: float = 0.0
+    gate_stops: int = 0
+    """Times a loop gate (stale F/T or lidar, hands off while moving) stopped the robot."""
 
     @property
     def success_rate(self) -> float:
@@ -126,6 +128,8 @@ def summarise(scenario: str, outs: Sequence[dict[str, Any]]) -> BatteryRow:
         override_time_s=float(sum(o["override_time_s"] for o in outs)),
         max_speed_near_obstacle_mps=float(
             max((o["max_speed_near_obstacle_mps"] for o in outs), default=0.0)),
+        gate_stops=sum(o.get("gates", {}).get(g, 0) for o in outs
+                       for g in ("ft_stale", "lidar_stale", "hands_off")),
     )
 
 

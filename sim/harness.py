@@ -1,20 +1,24 @@
-"""The physics-in-the-loop harness: a scenario, a simulated user, PyBullet, the core controller.
+"""The physics-in-the-loop harness: a scenario through the robot's own control loop (SPEC 10-11).
 
-The controller object is the core's, unchanged, and sees only simulated sensor readings
-(handle F/T, encoder odometry, lidar), never ground truth. Rates (SPEC 10-11): physics 240 Hz,
-controller and F/T 100 Hz, odometry 100 Hz, lidar 40 Hz, each on its own `RateTimer`. The user
-reads the true state (a person sees the world) and applies forces at the handles, so they pass
-through the F/T sensors into the body. Randomness comes from one seed: same seed, same trace.
+`walker sim` runs the loop `walker run` runs on the robot (`walker.runtime.loop.ControlLoop`:
+start-up, tare, gates, the controller with its one limiter, the run log), over the scenario's
+simulated robot (`walker.sim.env.SimEnv`) on the simulated clock (`walker.sim.clock_io`). The
+controller is the core's, unchanged, and sees only simulated sensor readings (handle F/T,
+encoder odometry, lidar), never ground truth; the user reads the true state (a person sees the
+world) and pushes the handles, so the push passes through the F/T sensors into the body.
+Randomness comes from one seed: same seed, same run, bit for bit.
 
-The run starts with a hands-off tare (`TARE_S`), as `walker run` does on the robot. The
-ground-truth clearance is sampled at `CLEARANCE_HZ` into its own series; the safety metrics
-(`walker.sim.metrics`) are computed from it and from the control trace.
+The run starts with the loop's hands-off tare, which ends before the user may take hold
+(`TARE_S`). Each control cycle appends to the trace (`TRACE_FIELDS`, the command as sent after
+the gates); the ground-truth clearance is sampled at `CLEARANCE_HZ` into its own series, and
+the safety metrics (`walker.sim.metrics`) are computed from both.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,29 +29,38 @@ from numpy.typing import NDArray
 
 from walker.config import WalkerConfig
 from walker.controller import Controller
-from walker.errors import ScenarioError, WalkerError
-from walker.maps import OccupancyMap, load_map
-from walker.messages import LaserScan, Odometry, Wrench
-from walker.plan_cycle import resolve_map
+from walker.errors import WalkerError
+from walker.maps import OccupancyMap
+from walker.messages import Command, LaserScan, Odometry, Wrench
 from walker.record import STATES, ControllerRecord
+from walker.runtime.loop import (
+    ControlLoop,
+    CycleStatus,
+    LoopConfig,
+    LoopResult,
+    SafetyConfig,
+    SafetyCounters,
+)
 from walker.selection import branch_of
 from walker.shield import ShieldReason
-from walker.sim.engine import EngineConfig, RateTimer, SimEngine
-from walker.sim.metrics import CLEARANCE_SEARCH_M, SafetyMetrics, safety_metrics, sample_periods
-from walker.sim.rollator import GroundTruth, SimRollator
+from walker.sim.clock_io import SimClockIO
+from walker.sim.engine import EngineConfig
+from walker.sim.env import (
+    CLEARANCE_HZ,
+    TARE_S,
+    SimEnv,
+    occupied_points,
+)
+from walker.sim.metrics import SafetyMetrics, safety_metrics, sample_periods
+from walker.sim.rollator import GroundTruth
 from walker.sim.rollator_params import RollatorParams
 from walker.sim.scenario import Scenario
-from walker.sim.user import HandForces, make_user
-from walker.sim.world import FrictionPatch, SimWorld
+from walker.sim.user import HandForces
 
-TARE_S = 0.3
 CONTROL_HZ = 100.0
-CLEARANCE_HZ = 20.0
 SNAPSHOT_S = 1.0
 IDLE_SETTLE_S = 0.5
 """Braking time granted on entering idle, on top of the damping ramp (SPEC 13)."""
-TIP_OVER_RAD = 0.5
-"""A robot tilted further than this has tipped over: the run ends with a fault."""
 DECISION_STRAIGHT_BAND_RAD = 0.3
 """|phi| of the decided cluster below which the decision is called `straight`."""
 
@@ -60,9 +73,6 @@ TRACE_FIELDS = (
 """`planned`, `blind` and `shield` are 0/1 (a scan was processed; the lidar counted as blind;
 the shield intervened), `shield_reason` an index in SHIELD_REASONS (-1 when a record carries
 no shield result)."""
-CLEARANCE_FIELDS = ("t", "clearance_m", "v_true")
-"""The ground-truth clearance series at CLEARANCE_HZ: time, body-to-wall distance (inf when no
-wall is within the search radius) and the true speed at that instant."""
 SHIELD_REASONS: tuple[str, ...] = get_args(ShieldReason)
 _REASON_INDEX = {name: i for i, name in enumerate(SHIELD_REASONS)}
 
@@ -112,6 +122,7 @@ class RunResult:
     outcome: Outcome
     occ_map: OccupancyMap = field(repr=False)
     clearance: dict[str, NDArray[np.float64]] = field(default_factory=dict, repr=False)
+    gates: dict[str, int] = field(default_factory=dict)
 
     @property
     def real_time_factor(self) -> float:
@@ -138,6 +149,7 @@ class RunResult:
             "distance_m": o.distance_m,
             "net_yaw_rad": o.net_yaw_rad,
             "fault": o.fault,
+            "gates": dict(self.gates),
         }
 
 
@@ -156,10 +168,12 @@ class Tick:
     new_scan: bool
     clearance_m: float = math.inf
     """The latest ground-truth clearance sample (inf: no wall within the search radius)."""
+    command: Command | None = None
+    """The command sent to the drives (after the loop's gates); None: the record's."""
 
 
 class SimRun:
-    """One scenario run.
+    """One scenario run: the control loop of `walker run` on the simulated clock.
 
     Args:
         scenario: what to run.
@@ -185,186 +199,150 @@ class SimRun:
         self.seed = seed
         self.gui = gui
         self.engine_config = dataclasses.replace(engine or EngineConfig(), gui=gui)
-        if scenario.user.grip_at_s < TARE_S:
-            raise ScenarioError(
-                f"{scenario.name}: user.grip_at_s must be >= {TARE_S} s (the hands-off tare)"
-            )
-        self.occ_map = load_map(resolve_map(scenario.map))
+        self.env = SimEnv(scenario, rollator=rollator, engine=self.engine_config)
+        self.occ_map = self.env.occ_map
 
-    def run(self, on_tick: Callable[[Tick], None] | None = None) -> RunResult:
-        """Run to the scenario's duration; `on_tick` is called at every control tick."""
+    def run(self, on_tick: Callable[[Tick], None] | None = None, *,
+            log: Any | None = None) -> RunResult:
+        """Run to the scenario's duration; `on_tick` is called at every control cycle.
+
+        `log`: a `walker.runlog.RunLog` the loop writes, as `walker run --log` does.
+        """
         sc = self.scenario
-        cfg = self.config
-        root = np.random.default_rng(self.seed)
-        sensor_rng, user_rng, offset_rng = root.spawn(3)
         wall_start = time.perf_counter()
-        engine = SimEngine(self.engine_config)
+        io, controller, loop, book = build_sim_loop(self.env, self.config, self.seed, log=log)
+        book.on_tick = on_tick
+        book.gui = self.gui
+        fault: str | None = None
+        result: LoopResult | None = None
         try:
-            world = SimWorld(
-                engine, self.occ_map, floor_friction=sc.floor_friction,
-                patches=[FrictionPatch(p.x_min, p.y_min, p.x_max, p.y_max, p.friction)
-                         for p in sc.patches],
-            )
-            robot = SimRollator(engine, world, sc.start_pose, params=self.rollator,
-                                rng=sensor_rng, motorised=sc.motorised,
-                                lidar_faults=sc.lidar_faults)
-            static = _occupied_points(self.occ_map) if sc.fuse_map else None
-            controller = Controller(cfg, static_map_points_m=static)
-            user = make_user(sc.user, cfg.wrench.handle_offset_m, user_rng)
-            loop = _Loop(self, engine, robot, controller, user, offset_rng, on_tick)
-            fault = loop.run()
+            result = loop.run(stop=book.stop)
+            if result.stop_reason == "fault":
+                fault = result.fault
+        except WalkerError as exc:
+            fault = f"{type(exc).__name__}: {exc}"
         finally:
-            engine.close()
+            book.t_end = self.env.time_s if self.env.engine is not None else book.t_end
+            self.env.close()
         wall = time.perf_counter() - wall_start
-        trace = {k: np.asarray(v, dtype=np.float64) for k, v in loop.trace.items()}
-        outcome = evaluate(sc, trace, loop, fault)
-        return RunResult(sc, self.seed, float(loop.t_end), wall, trace, tuple(loop.snapshots),
-                         outcome, self.occ_map, loop.clearance_arrays())
+        trace = {k: np.asarray(v, dtype=np.float64) for k, v in book.trace.items()}
+        book.gates = _gates(result.safety) if result is not None else {}
+        outcome = evaluate(sc, trace, book, fault)
+        return RunResult(sc, self.seed, float(book.t_end), wall, trace, tuple(book.snapshots),
+                         outcome, self.occ_map, book.clearance_arrays(), gates=book.gates)
 
 
-def clearance_search_m(sc: Scenario) -> float:
-    """How far to look for walls: 1 m, or farther if the success criterion needs it checked."""
-    need = sc.success.min_clearance_m
-    return max(CLEARANCE_SEARCH_M, need) if need is not None else CLEARANCE_SEARCH_M
+SIM_SAFETY = SafetyConfig(tare_s=TARE_S - 0.05)
+"""The loop's safety rules on the simulator: the defaults, with a tare that ends before the
+scenario's user may take hold (`TARE_S`)."""
+SIM_LOOP = LoopConfig(rate_hz=CONTROL_HZ, spin_s=0.0, switch_interval_s=None,
+                      align_margin_s=None)
+"""On the simulated clock there is nothing to spin for or align to: a cycle runs at the first
+physics step at or after its deadline."""
 
 
-def _occupied_points(occ_map: OccupancyMap) -> NDArray[np.float64]:
-    rows, cols = np.nonzero(occ_map.occupied)
-    x, y = occ_map.cell_to_world(rows, cols)
-    return np.stack([x, y], axis=1)
+def build_sim_loop(env: SimEnv, config: WalkerConfig, seed: int, *, log: Any | None = None,
+                   on_cycle: Callable[[CycleStatus], None] | None = None,
+                   on_armed: Callable[[], None] | None = None,
+                   ) -> tuple[SimClockIO, Controller, ControlLoop, _Book]:
+    """The control loop over a scenario's environment on the simulated clock.
+
+    `walker sim` and `walker run --clock sim` both run what this returns, so the same scenario,
+    configuration and seed send the same commands, bit for bit.
+    """
+    sc = env.scenario
+    io = SimClockIO(env, seed, fuse_map=sc.fuse_map)
+    static = occupied_points(env.occ_map) if sc.fuse_map else None
+    controller = Controller(config, static_map_points_m=static)
+    book = _Book(sc, env, io, controller, on_cycle)
+    loop = ControlLoop(io, controller, safety=SIM_SAFETY, loop=SIM_LOOP, log=log,
+                       on_armed=on_armed, on_cycle=book.cycle, clock=io.clock, sleep=io.sleep)
+    return io, controller, loop, book
 
 
-class SimFault(WalkerError):
-    """The simulated robot left what the run can go on from (it tipped over)."""
+def _gates(counters: SafetyCounters) -> dict[str, int]:
+    """The loop's gate counters, for the run's JSON (`gates`)."""
+    return {"ft_stale": counters.ft_stale_events,
+            "lidar_stale": counters.lidar_stale_events,
+            "lidar_stale_cycles": counters.lidar_stale_cycles,
+            "hands_off": counters.hands_off_stops,
+            "safety_stops": counters.safety_stops}
 
 
-class _Loop:
-    """The stepping loop and its bookkeeping (kept apart from setup for readability)."""
+class _Book:
+    """Per-cycle bookkeeping of a run: the trace, snapshots, decision and exit (on_cycle)."""
 
-    def __init__(self, run: SimRun, engine: SimEngine, robot: SimRollator,
-                 controller: Controller, user: Any, offset_rng: np.random.Generator,
-                 on_tick: Callable[[Tick], None] | None) -> None:
-        self.run_ = run
-        self.engine = engine
-        self.robot = robot
+    def __init__(self, scenario: Scenario, env: SimEnv, io: SimClockIO,
+                 controller: Controller,
+                 on_cycle: Callable[[CycleStatus], None] | None) -> None:
+        self.scenario = scenario
+        self.env = env
+        self.io = io
         self.controller = controller
-        self.user = user
-        self.offset_rng = offset_rng
-        self.on_tick = on_tick
+        self.on_cycle = on_cycle
+        self.on_tick: Callable[[Tick], None] | None = None
+        self.gui = False
+        self.stop = threading.Event()
         self.trace: dict[str, list[float]] = {k: [] for k in TRACE_FIELDS}
         self.snapshots: list[tuple[tuple[float, float, float], ControllerRecord]] = []
-        self.collisions = 0
-        self.clearance: dict[str, list[float]] = {k: [] for k in CLEARANCE_FIELDS}
-        self.clearance_search_m = clearance_search_m(run.scenario)
-        self.last_clearance = math.inf
         self.decision: dict[str, Any] | None = None
         self.exit: str | None = None
         self.t_end = 0.0
-        self._draw = _GuiDrawer(engine.client_id) if run.gui else None
+        self.gates: dict[str, int] = {}
+        self.clearance_search_m = env.clearance_search_m
+        self._last_snapshot = -math.inf
+        self._last_state: str | None = None
+        self._last_scan_stamp = math.nan
+        self._draw: _GuiDrawer | None = None
 
-    def run(self) -> str | None:
-        sc = self.run_.scenario
-        engine, robot = self.engine, self.robot
-        tare_left: list[Wrench] = []
-        tare_right: list[Wrench] = []
-        ctrl = RateTimer(CONTROL_HZ, engine.time_s)
-        clearance_timer = RateTimer(CLEARANCE_HZ, engine.time_s)
-        left = right = Wrench(0.0)
-        odom = Odometry(0.0)
-        scan: LaserScan | None = None
-        last_ctrl_t: float | None = None
-        last_snapshot = -math.inf
-        last_state = None
-        hands_were_on = False
-        in_collision = False
-        tared = False
-        hands = HandForces((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0, False)
-        try:
-            while engine.time_s < sc.duration_s - 1e-9:
-                t = engine.time_s
-                readings = robot.poll()
-                if readings.wrenches is not None:
-                    left, right = readings.wrenches
-                if readings.odometry is not None:
-                    odom = readings.odometry
-                new_scan = readings.scan is not None
-                if new_scan:
-                    scan = readings.scan
-                if not tared:
-                    if readings.wrenches is not None:
-                        tare_left.append(left)
-                        tare_right.append(right)
-                    if t >= TARE_S - 1e-9 and len(tare_left) >= 2:
-                        self.controller.tare(tare_left, tare_right)
-                        tared = True
-                if tared and ctrl.due(t):
-                    truth = robot.ground_truth()
-                    pose = (truth.pose.x_m, truth.pose.y_m, truth.pose.yaw_rad)
-                    hands = self.user.forces(t, pose, truth.v_mps)
-                    if hands.hands_on != hands_were_on:
-                        self._grip_offsets(hands.hands_on)
-                        hands_were_on = hands.hands_on
-                    robot.apply_handle_forces(hands.left, hands.right)
-                    dt = t - last_ctrl_t if last_ctrl_t is not None else 1.0 / CONTROL_HZ
-                    last_ctrl_t = t
-                    record = self.controller.step(left, right, scan, odom, dt)
-                    robot.apply_command(record.command)
-                    contact = robot.in_collision()
-                    if contact and not in_collision:
-                        self.collisions += 1
-                    in_collision = contact
-                    if clearance_timer.due(t):
-                        self._sample_clearance(t, truth)
-                        tilt = robot.tilt_rad()
-                        if tilt > TIP_OVER_RAD:
-                            raise SimFault(f"the rollator tipped over at t={t:.2f} s (tilted "
-                                           f"{tilt:.2f} rad): the push at the handles lifted "
-                                           "its rear wheels")
-                    self._bookkeep(t, truth, hands, record, odom, left, right)
-                    if record.state != last_state or t - last_snapshot >= SNAPSHOT_S:
-                        self.snapshots.append((pose, record))
-                        last_snapshot, last_state = t, record.state
-                    if self._draw is not None and record.planned:
-                        self._draw.draw(self.controller, record, truth)
-                    if self.on_tick is not None:
-                        self.on_tick(Tick(t, truth, record, hands, left, right, odom, scan,
-                                          new_scan, self.last_clearance))
-                engine.step(1)
-        except WalkerError as exc:
-            return f"{type(exc).__name__}: {exc}"
-        finally:
-            self.t_end = engine.time_s
-        return None
+    @property
+    def collisions(self) -> int:
+        return self.env.collisions
 
     def clearance_arrays(self) -> dict[str, NDArray[np.float64]]:
-        """The clearance series as arrays named by CLEARANCE_FIELDS."""
-        return {k: np.asarray(v, dtype=np.float64) for k, v in self.clearance.items()}
+        return self.env.clearance_arrays()
 
-    def _sample_clearance(self, t: float, truth: GroundTruth) -> None:
-        self.last_clearance = self.robot.min_clearance(self.clearance_search_m)
-        for k, v in zip(CLEARANCE_FIELDS, (t, self.last_clearance, truth.v_mps), strict=True):
-            self.clearance[k].append(v)
-
-    def _grip_offsets(self, on: bool) -> None:
-        """Each grip shifts each sensor's bias by a new amount (SPEC 2, thesis 5.1.2)."""
-        s = self.run_.scenario.user.grip_offset_n
-        for side in ("left", "right"):
-            if on and s > 0:
-                off = self.offset_rng.normal(0.0, s, size=2)
-                self.robot.set_sensor_offset(side, (0.0, float(off[0]), float(off[1])))
-            else:
-                self.robot.set_sensor_offset(side)
+    def cycle(self, status: CycleStatus) -> None:
+        env = self.env
+        t = env.time_s
+        if t >= self.scenario.duration_s - 0.5 / CONTROL_HZ:
+            self.stop.set()  # the next deadline is past the scenario's end
+        if self.on_cycle is not None:
+            self.on_cycle(status)
+        record = status.record
+        if record is None:
+            return
+        truth = env.ground_truth()
+        pose = (truth.pose.x_m, truth.pose.y_m, truth.pose.yaw_rad)
+        left, right = env.wrenches or (Wrench(0.0), Wrench(0.0))
+        odom = env.odometry or Odometry(0.0)
+        scan = env.scan
+        new_scan = scan is not None and scan.stamp_s != self._last_scan_stamp
+        if scan is not None:
+            self._last_scan_stamp = scan.stamp_s
+        self._bookkeep(t, truth, env.hands, record, status.command, odom, left, right)
+        if record.state != self._last_state or t - self._last_snapshot >= SNAPSHOT_S:
+            self.snapshots.append((pose, record))
+            self._last_snapshot, self._last_state = t, record.state
+        if self.gui and record.planned and env.engine is not None:
+            if self._draw is None:
+                self._draw = _GuiDrawer(env.engine.client_id)
+            self._draw.draw(self.controller, record, truth)
+        if self.on_tick is not None:
+            self.on_tick(Tick(t, truth, record, env.hands, left, right, odom, scan, new_scan,
+                              env.last_clearance, status.command))
 
     def _bookkeep(self, t: float, truth: GroundTruth, hands: HandForces,
-                  record: ControllerRecord, odom: Odometry, left: Wrench, right: Wrench) -> None:
+                  record: ControllerRecord, command: Command, odom: Odometry, left: Wrench,
+                  right: Wrench) -> None:
         levels = record.levels
         shield = record.shield
         row = (
             t, truth.pose.x_m, truth.pose.y_m, truth.pose.yaw_rad, truth.v_mps,
             truth.omega_radps, odom.v_mps, odom.omega_radps, record.inputs.push_left_n,
             record.inputs.push_right_n, record.inputs.force_n, record.inputs.torque_nm,
-            hands.force_n, hands.torque_nm, record.u_d, record.omega_d, record.command.u_mps,
-            record.command.omega_radps, STATES.index(record.state), record.damping_ns_per_m,
+            hands.force_n, hands.torque_nm, record.u_d, record.omega_d, command.u_mps,
+            command.omega_radps, STATES.index(record.state), record.damping_ns_per_m,
             len(levels[0].clusters) if levels else 0,
             len(levels[-1].clusters) if len(levels) > 1 else 0,
             float(record.inputs.hands_on), float(record.decided),
@@ -382,13 +360,13 @@ class _Loop:
                 "phi_rad": record.selected.phi_rad,
             }
         if self.exit is None:
-            for name, region in self.run_.scenario.goals.items():
+            for name, region in self.scenario.goals.items():
                 if region.contains(truth.pose.x_m, truth.pose.y_m):
                     self.exit = name
                     break
 
 
-def _safety(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop) -> SafetyMetrics:
+def _safety(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book) -> SafetyMetrics:
     return safety_metrics(
         trace, loop.clearance_arrays(), collisions=loop.collisions,
         max_torque_nm=sc.user.max_torque_nm, shield_reasons=SHIELD_REASONS,
@@ -397,7 +375,7 @@ def _safety(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop) ->
     )
 
 
-def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
+def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book,
              fault: str | None) -> Outcome:
     """Compute the safety metrics and check the scenario's success criteria against the trace."""
     safety = _safety(sc, trace, loop)
@@ -461,6 +439,9 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Loop,
         if moved > s.max_distance_during_faults_m:
             fails.append(f"moved {moved:.3f} m during a lidar fault > "
                          f"{s.max_distance_during_faults_m} m")
+    for gate in s.gates_fired:
+        if not loop.gates.get(gate):
+            fails.append(f"the {gate} gate never fired")
     if s.min_turn_in_idle_rad is not None:
         turned = float(np.abs(np.diff(yaw)[idle[1:]]).sum()) if idle.any() else 0.0
         if turned < s.min_turn_in_idle_rad:

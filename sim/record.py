@@ -139,14 +139,14 @@ def record_demos(
                     path = write_csv(to_recording(result, movement, speed, out_dir / f"{name}.csv"),
                                      out_dir / f"{name}.csv")
                 else:
-                    from walker.sim.sim_log import SimLogger
+                    from walker.runlog import RunLog
 
                     path = out_dir / name
-                    logger = SimLogger(path)
+                    run_log = RunLog(path)
                     try:
-                        SimRun(sc, seed=run_seed, rollator=RECORD_ROLLATOR).run(logger.tick)
+                        SimRun(sc, seed=run_seed, rollator=RECORD_ROLLATOR).run(log=run_log)
                     finally:
-                        logger.close()
+                        run_log.close()
                 written.append(path)
                 if on_done is not None:
                     on_done(path)

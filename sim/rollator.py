@@ -5,7 +5,8 @@ the i-Walk's hardware:
 
 - Drive: the rear wheels are velocity-controlled (PyBullet VELOCITY_CONTROL, torque limit
   `motor_torque_limit_nm`). A command (u, omega) becomes wheel speeds
-  `w_{l,r} = (u -/+ omega T/2) / r` (clipped to `max_wheel_speed_radps`), which reach the motors
+  `w_{l,r} = (u -/+ omega T/2) / r` (`walker.kinematics.DiffDrive`; both scaled by one factor
+  when one exceeds `max_wheel_speed_radps`, keeping the curvature), which reach the motors
   through a first-order lag of time constant `velocity_loop_time_constant_s` standing for the
   drives' low-level velocity loop (thesis: too slow for abrupt motion). Casters are free.
 - Unmotorised mode (`set_motorised(False)`): each drive holds velocity 0 with only
@@ -40,6 +41,7 @@ import pybullet as p
 from numpy.typing import NDArray
 
 from walker.errors import InputError, SimulationError
+from walker.kinematics import DiffDrive
 from walker.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.sim.engine import RateTimer, SimEngine
 from walker.sim.rollator_params import RollatorParams
@@ -154,6 +156,8 @@ class SimRollator:
         self.sensor_config = sensors or SensorConfig()
         self._cid = cid = engine.client_id
         prm = self.params
+        # The driven axle: wheel speeds for commands, and the encoders' odometry.
+        self.kinematics = DiffDrive(prm.rear_wheel_radius_m, prm.track_m)
 
         orn = p.getQuaternionFromEuler((0.0, 0.0, pose.yaw_rad))
         try:
@@ -213,7 +217,7 @@ class SimRollator:
         self.ft = HandleForceTorque(cid, body, self._handles, grip_offset, prm.handle_mass_kg,
                                     engine.config.gravity_mps2, cfg, streams[0])
         self.odometry = WheelOdometry(cid, body, (self._wheels[0], self._wheels[1]),
-                                      prm.rear_wheel_radius_m, prm.track_m, cfg, streams[1])
+                                      self.kinematics, cfg, streams[1])
         self.lidar = PlanarLidar(cid, body, self._joint["lidar"], cfg.lidar, cfg.lidar_threads,
                                  streams[2], lidar_faults)
         self._ft_hook = self.ft.needs_step_hook
@@ -255,20 +259,20 @@ class SimRollator:
 
         Args:
             command: forward speed u (m/s) and yaw rate omega (rad/s) of the robot frame.
-                Ignored by the drives while unmotorised (kept for when they switch on).
+                Ignored by the drives while unmotorised (kept for when they switch on). Wheel
+                speeds beyond `max_wheel_speed_radps` scale both wheels down by one factor
+                (`walker.kinematics.saturate`), so the robot drives the commanded arc.
+
+        Raises:
+            InputError: a non-finite command.
         """
-        u, w = command.u_mps, command.omega_radps
-        if not (math.isfinite(u) and math.isfinite(w)):
-            raise InputError(f"command must be finite, got u={u!r}, omega={w!r}")
-        prm = self.params
-        half = 0.5 * prm.track_m * w
-        lim = prm.max_wheel_speed_radps
-        self._cmd_wheels = [min(max((u - half) / prm.rear_wheel_radius_m, -lim), lim),
-                            min(max((u + half) / prm.rear_wheel_radius_m, -lim), lim)]
+        left, right = self.kinematics.wheel_speeds(command.u_mps, command.omega_radps,
+                                                   self.params.max_wheel_speed_radps)
+        self._cmd_wheels = [left, right]
 
     @property
     def commanded_wheel_speeds(self) -> tuple[float, float]:
-        """(left, right) wheel speeds the last command asks for, rad/s (after clipping)."""
+        """(left, right) wheel speeds the last command asks for, rad/s (after saturation)."""
         return self._cmd_wheels[0], self._cmd_wheels[1]
 
     @property

@@ -126,6 +126,8 @@ class Patch:
 
 
 LIDAR_FAULT_KINDS = ("nan", "blocked", "dropout")
+GATE_NAMES = ("ft_stale", "lidar_stale", "hands_off")
+"""The control loop's gates (`walker.runtime.loop`), for `success.gates_fired`."""
 
 
 @dataclass(frozen=True)
@@ -193,6 +195,8 @@ class Success:
             start_s <= t < end_s at most this (the braking distance of a robot that must not
             advance on a faulty lidar); needs `lidar_faults`.
         no_fault: the run ended without a controller or simulation fault.
+        gates_fired: loop gates (`ft_stale`, `lidar_stale`, `hands_off`) that must have fired
+            at least once (a stale lidar must stop forward motion).
     """
 
     no_collision: bool = True
@@ -209,8 +213,12 @@ class Success:
     min_clearance_m: float | None = None
     max_distance_during_faults_m: float | None = None
     no_fault: bool = True
+    gates_fired: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        for g in self.gates_fired:
+            if g not in GATE_NAMES:
+                raise ConfigError(f"success.gates_fired must be among {GATE_NAMES}, got {g!r}")
         for s in (*self.states_include, *self.states_exclude):
             if s not in STATE_NAMES:
                 raise ConfigError(f"success states must be among {STATE_NAMES}, got {s!r}")

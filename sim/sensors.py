@@ -44,8 +44,10 @@ import numpy as np
 import pybullet as p
 from numpy.typing import NDArray
 
+from walker.beam_model import reported_ranges
 from walker.config import LidarConfig
 from walker.errors import ConfigError
+from walker.kinematics import DiffDrive
 from walker.messages import LaserScan, Odometry, Pose2D, Wrench
 from walker.sim.scenario import LidarFault
 from walker.sim.world import RAY_MASK_WALLS
@@ -296,20 +298,18 @@ class WheelOdometry:
         client_id: PyBullet client.
         body_id: the robot.
         joints: (left, right) driven wheel joint indices.
-        wheel_radius_m: r.
-        track_m: T, the distance between the wheels.
+        kinematics: the driven axle (wheel radius, track).
         config: noise settings.
         rng: noise source for the speeds; None for exact readings.
     """
 
     def __init__(self, client_id: int, body_id: int, joints: tuple[int, int],
-                 wheel_radius_m: float, track_m: float, config: SensorConfig,
+                 kinematics: DiffDrive, config: SensorConfig,
                  rng: np.random.Generator | None) -> None:
         self._cid = client_id
         self._body = body_id
         self._joints = list(joints)
-        self._r = float(wheel_radius_m)
-        self._track = float(track_m)
+        self._kinematics = kinematics
         self.config = config
         self._rng = rng
         self._angles = (0.0, 0.0)
@@ -333,12 +333,8 @@ class WheelOdometry:
         """
         (al, wl, _, _), (ar, wr, _, _) = p.getJointStates(self._body, self._joints,
                                                           physicsClientId=self._cid)
-        r, track = self._r, self._track
-        ds_l = r * (al - self._angles[0])
-        ds_r = r * (ar - self._angles[1])
+        ds, dyaw = self._kinematics.twist(al - self._angles[0], ar - self._angles[1])
         self._angles = (al, ar)
-        ds = 0.5 * (ds_l + ds_r)
-        dyaw = (ds_r - ds_l) / track
         x, y, yaw = self._pose
         # Exact for a constant-curvature arc between samples: chord along the mean heading.
         chord = ds if abs(dyaw) < 1e-9 else 2.0 * ds / dyaw * math.sin(0.5 * dyaw)
@@ -346,8 +342,7 @@ class WheelOdometry:
         y += chord * math.sin(yaw + 0.5 * dyaw)
         yaw = math.remainder(yaw + dyaw, 2.0 * math.pi)
         self._pose = (x, y, yaw)
-        v = 0.5 * r * (wl + wr)
-        omega = r * (wr - wl) / track
+        v, omega = self._kinematics.twist(wl, wr)
         if self._rng is not None:
             v += float(self._rng.normal(0.0, self.config.odometry_speed_noise_std_mps))
             omega += float(self._rng.normal(0.0, self.config.odometry_yaw_rate_noise_std_radps))
@@ -358,10 +353,11 @@ class PlanarLidar:
     """A planar scanning lidar on one link, by PyBullet's batched ray test (UST-20LX).
 
     Beams start at the lidar link origin and follow its orientation (a pitching robot tilts the
-    scan plane); they hit walls only (`RAY_MASK_WALLS`). Ranges follow REP 117: `inf` for no
-    return within range_max, `-inf` for a hit closer than range_min (too close to measure), NaN
-    for an invalid reading; one noise draw per beam, valid returns clipped to
-    [range_min, range_max].
+    scan plane); they hit walls only (`RAY_MASK_WALLS`). The hit distances become ranges by the
+    beam model the grid ray caster uses (`walker.beam_model.reported_ranges`, REP 117): `inf`
+    for no return within range_max, `-inf` for a hit closer than range_min (too close to
+    measure); one noise draw per beam, returns clipped to [range_min, range_max]. NaN (an
+    invalid reading) comes only from the faults.
 
     Faults (`walker.sim.scenario.LidarFault`) act on the scans stamped inside their windows,
     after the noise, so the noise stream is the same with and without them: "nan" makes every
@@ -457,13 +453,8 @@ class PlanarLidar:
         # itemgetter keeps the per-beam unpacking in C (a generator costs 3x more here).
         fraction = np.fromiter(map(_FRACTION, hits), dtype=np.float64, count=n)
         hit = np.fromiter(map(_OBJECT, hits), dtype=np.int64, count=n) >= 0
-        ranges = np.where(hit, fraction * cfg.range_max_m, np.inf)
-        ranges[ranges < cfg.range_min_m] = -np.inf  # REP 117: too close to measure
-        if self._rng is not None:
-            noise = self._rng.normal(0.0, cfg.noise_std_m, n)
-            valid = np.isfinite(ranges)
-            ranges[valid] = np.clip(ranges[valid] + noise[valid], cfg.range_min_m,
-                                    cfg.range_max_m)
+        ranges = reported_ranges(np.where(hit, fraction * cfg.range_max_m, np.inf), cfg,
+                                 self._rng)
         if self._faults:
             self._inject(ranges, stamp_s)
         return LaserScan(stamp_s=stamp_s, angle_min=cfg.angle_min_rad,

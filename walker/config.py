@@ -20,6 +20,7 @@ from typing import Any, Literal
 import yaml
 
 from walker.errors import ConfigError, WalkerError
+from walker.messages import WRENCH_AXES
 
 
 def _positive(section: str, **values: float) -> None:
@@ -32,9 +33,6 @@ def _non_negative(section: str, **values: float) -> None:
     for name, value in values.items():
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
             raise ConfigError(f"{section}.{name} must be a number >= 0, got {value!r}")
-
-
-_AXES = ("fx", "fy", "fz", "tx", "ty", "tz")
 
 
 @dataclass(frozen=True)
@@ -58,10 +56,9 @@ class WrenchConfig:
 
     def __post_init__(self) -> None:
         for name in ("push_axis", "grip_axis"):
-            if getattr(self, name) not in _AXES:
-                raise ConfigError(
-                    f"wrench.{name} must be one of {', '.join(_AXES)}, got {getattr(self, name)!r}"
-                )
+            if getattr(self, name) not in WRENCH_AXES:
+                raise ConfigError(f"wrench.{name} must be one of {', '.join(WRENCH_AXES)}, got "
+                                  f"{getattr(self, name)!r}")
         if self.push_sign not in (1.0, -1.0):
             raise ConfigError(f"wrench.push_sign must be 1 or -1, got {self.push_sign!r}")
         if self.hands_on_mode not in ("both", "either"):

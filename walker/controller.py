@@ -158,6 +158,11 @@ class Controller:
         self._last_scan_stamp: float | None = None
         self._yaw_since_plan = 0.0
 
+    def command_sent(self, command: Command) -> None:
+        """Tell the controller what went to the drives after the runner's gates (a stale
+        lidar, hands off), so its one limiter ramps from the command really sent."""
+        self.limiter.sent(command)
+
     def tare(self, left: list[Wrench], right: list[Wrench]) -> None:
         """Static bias and rest noise from wrenches recorded with hands off (SPEC 2, T-32)."""
         self.wrench.tare(left, right)

@@ -48,6 +48,11 @@ class CommandLimiter:
     def reset(self) -> None:
         self._last = _ZERO
 
+    def sent(self, command: Command) -> None:
+        """The command that actually went to the drives (a gate may have stopped it after
+        `limit`); the next acceleration step starts from it."""
+        self._last = command
+
     def limit(self, command: Command, dt: float | None) -> Command:
         """The command after limits, given the time since the last one (s).
 

@@ -15,6 +15,11 @@ from numpy.typing import NDArray
 
 from walker.errors import InputError
 
+WRENCH_AXES: tuple[str, ...] = ("fx", "fy", "fz", "tx", "ty", "tz")
+"""The six axis names of a `Wrench`, in the order of `(*force_n, *torque_nm)`. Configuration
+and robot profiles name the push and grip axes by these (SPEC 2 "axis mapping is
+configuration")."""
+
 
 @dataclass(frozen=True)
 class Wrench:

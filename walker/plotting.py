@@ -173,8 +173,10 @@ def plot_run(result: Any, path: str | Path) -> Path:
     ax_map.set_xlim(tr["x"].min() - pad - 2, tr["x"].max() + pad + 2)
     ax_map.set_ylim(tr["y"].min() - pad - 2, tr["y"].max() + pad + 2)
     ax_map.set_aspect("equal")
+    fused = ("; the static map is fused into the local grid (SPEC 7)"
+             if getattr(result.scenario, "fuse_map", False) else "")
     ax_map.set_title(f"{result.scenario.name} (seed {result.seed}): trajectory, clusters every "
-                     "second and at state changes", fontsize=9)
+                     f"second and at state changes{fused}", fontsize=9, wrap=True)
     ax_map.legend(loc="upper right", fontsize=7, markerscale=4)
     t = tr["t"]
     ax_f = fig.add_subplot(grid[0, 1])

@@ -5,9 +5,11 @@ known map, without a physics engine. Each beam walks the grid with the exact cel
 Amanatides and Woo ("A fast voxel traversal algorithm for ray tracing", 1987) and stops at the
 boundary of the first occupied cell, so the range equals that of a physics ray against walls
 built from the same cells as boxes (up to floating-point rounding where a beam passes exactly
-through a cell corner). Unknown cells do not stop a beam; a beam that leaves the map or meets
-nothing within range_max returns `inf`, a hit closer than range_min returns NaN (invalid), as
-`LaserScan` defines them.
+through a cell corner). Unknown cells do not stop a beam. `cast_scan` turns the hit distances
+into reported ranges with the beam model the simulated lidar uses (`walker.beam_model`, REP 117):
+a beam that leaves the map or meets nothing within range_max returns `+inf`, a hit closer than
+range_min (the lidar inside an occupied cell included) returns `-inf`, as `LaserScan` and
+`walker.scan_validity` define them.
 
 All beams advance together with numpy (a Python loop runs over blocks of traversal steps, never
 over beams): each step crosses one grid line of the beam's major axis and checks the one or two
@@ -23,6 +25,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from walker.beam_model import reported_ranges
 from walker.config import GridConfig, LidarConfig
 from walker.errors import InputError
 from walker.maps import OccupancyMap
@@ -260,25 +263,18 @@ def cast_scan(
         lidar_pose: lidar frame in the map frame (m, m, rad); see `lidar_pose_in_map`.
         lidar: beam geometry, range limits and noise (SPEC 11 UST-20LX defaults).
         stamp_s: time stamp of the scan, seconds.
-        rng: with a generator, every valid return gets zero-mean Gaussian noise of standard
-            deviation `lidar.noise_std_m` (one draw per beam, so the stream does not depend on
-            the scene) and is clipped to [range_min, range_max]; None gives exact ranges.
+        rng: noise source for `walker.beam_model.reported_ranges` (one draw per beam, so the
+            stream does not depend on the scene); None gives exact ranges.
 
     Returns:
         `LaserScan` with `lidar.n_beams` beams from `lidar.angle_min_rad` in steps of
         `lidar.angle_increment_rad` (lidar frame, counter-clockwise); ranges in metres,
-        `inf` for no return, NaN for returns closer than range_min.
+        `inf` for no return, `-inf` for a hit closer than range_min (REP 117).
     """
     beam_angles = lidar.angle_min_rad + lidar.angle_increment_rad * np.arange(lidar.n_beams)
-    ranges = cast_rays(occ_map, lidar_pose.x_m, lidar_pose.y_m,
-                       lidar_pose.yaw_rad + beam_angles, lidar.range_max_m)
-    ranges[ranges > lidar.range_max_m] = np.inf
-    ranges[ranges < lidar.range_min_m] = np.nan
-    if rng is not None:
-        noise = rng.normal(0.0, lidar.noise_std_m, ranges.size)
-        valid = np.isfinite(ranges)
-        ranges[valid] = np.clip(ranges[valid] + noise[valid],
-                                lidar.range_min_m, lidar.range_max_m)
+    hits = cast_rays(occ_map, lidar_pose.x_m, lidar_pose.y_m,
+                     lidar_pose.yaw_rad + beam_angles, lidar.range_max_m)
+    ranges = reported_ranges(hits, lidar, rng)
     return LaserScan(
         stamp_s=stamp_s,
         angle_min=lidar.angle_min_rad,

@@ -38,6 +38,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from walker.errors import ConfigError, RecordingError
+from walker.kinematics import DiffDrive
+from walker.optional import optional_import
+from walker.ros_types import JOINT_STATE, ODOMETRY, WRENCH_STAMPED
+from walker.runlog import TOPIC_LEFT_WRENCH, TOPIC_ODOM, TOPIC_RIGHT_WRENCH
 
 MOVEMENTS: tuple[str, ...] = (
     "forward", "backward", "back_forth", "turn360_left", "turn360_right", "left_right",
@@ -52,10 +56,6 @@ REQUIRED_COLUMNS: tuple[str, ...] = ("t", "left_fz", "right_fz", "v", "omega")
 """CSV columns every recording must have: s, N, N, m/s, rad/s."""
 
 MANIFEST_NAME = "manifest.yaml"
-
-WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
-ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
-JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 
 _ROS2_STORAGE_SUFFIXES = (".db3", ".mcap")
 _NAME_PATTERN = re.compile(
@@ -448,9 +448,9 @@ class BagTopics:
             joint states), "left" or "right"; the others are interpolated onto it.
     """
 
-    left_wrench: str = "/left_ft/wrench"
-    right_wrench: str = "/right_ft/wrench"
-    odom: str = "/odom"
+    left_wrench: str = TOPIC_LEFT_WRENCH
+    right_wrench: str = TOPIC_RIGHT_WRENCH
+    odom: str = TOPIC_ODOM
     joint_states: str | None = None
     wheel_radius_m: float | None = None
     track_m: float | None = None
@@ -484,13 +484,11 @@ class _Stream:
 
 def _import_rosbags(path: Path) -> tuple[Any, Any, Any]:
     # rosbags is optional: a CSV-only user never needs it.
-    try:
-        from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_typestore
-    except ImportError:
-        raise _bad(path, "reading ROS bags needs the rosbags package: pip install 'walker[ros]'"
-                   ) from None
-    return AnyReader, Stores, get_typestore
+    highlevel, typesys = (
+        optional_import(module, package="rosbags", needed_for="reading ROS bags", extra="ros",
+                        error=lambda message: _bad(path, message))
+        for module in ("rosbags.highlevel", "rosbags.typesys"))
+    return highlevel.AnyReader, typesys.Stores, typesys.get_typestore
 
 
 def _fmt_ns(ns: int) -> str:
@@ -536,8 +534,9 @@ def read_bag(
     topics = topics or BagTopics()
     AnyReader, Stores, get_typestore = _import_rosbags(p)
     velocity_topic = topics.joint_states or topics.odom
-    velocity_type = JOINT_STATE_TYPE if topics.joint_states else ODOMETRY_TYPE
-    roles = {"left": (topics.left_wrench, WRENCH_TYPE), "right": (topics.right_wrench, WRENCH_TYPE),
+    velocity_type = JOINT_STATE if topics.joint_states else ODOMETRY
+    roles = {"left": (topics.left_wrench, WRENCH_STAMPED),
+             "right": (topics.right_wrench, WRENCH_STAMPED),
              "velocity": (velocity_topic, velocity_type)}
     wanted = {name: msgtype for name, msgtype in roles.values()}
     stamps: dict[str, list[int]] = {name: [] for name in wanted}
@@ -558,9 +557,9 @@ def read_bag(
                 msg = reader.deserialize(raw, connection.msgtype)
                 name = connection.topic
                 stamps[name].append(_stamp_ns(msg))
-                if wanted[name] == WRENCH_TYPE:
+                if wanted[name] == WRENCH_STAMPED:
                     values[name].append((float(msg.wrench.force.z),))
-                elif wanted[name] == ODOMETRY_TYPE:
+                elif wanted[name] == ODOMETRY:
                     twist = msg.twist.twist
                     values[name].append((float(twist.linear.x), float(twist.angular.z)))
                 else:
@@ -586,14 +585,14 @@ def read_bag(
     streams: dict[str, _Stream] = {}
     for key, (name, msgtype) in roles.items():
         arr = np.asarray(values[name], dtype=np.float64).reshape(len(values[name]), -1)
-        if msgtype == WRENCH_TYPE:
+        if msgtype == WRENCH_STAMPED:
             cols = {"fz": arr[:, 0]}
-        elif msgtype == ODOMETRY_TYPE:
+        elif msgtype == ODOMETRY:
             cols = {"v": arr[:, 0], "omega": arr[:, 1]}
         else:
-            r, track = float(topics.wheel_radius_m or 0), float(topics.track_m or 0)
-            cols = {"v": r * (arr[:, 0] + arr[:, 1]) / 2,
-                    "omega": r * (arr[:, 1] - arr[:, 0]) / track}
+            axle = DiffDrive(float(topics.wheel_radius_m or 0), float(topics.track_m or 0))
+            v, omega = axle.twist(arr[:, 0], arr[:, 1])
+            cols = {"v": v, "omega": omega}
         streams[key] = _Stream(name, np.asarray(stamps[name], dtype=np.int64), cols)
     for s in streams.values():
         if s.stamps_ns.size == 0:

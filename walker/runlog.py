@@ -48,7 +48,9 @@ import numpy as np
 
 from walker.errors import WalkerError
 from walker.messages import Command, LaserScan, Odometry, Pose2D, Wrench
+from walker.optional import optional_import
 from walker.record import Cluster, ControllerRecord
+from walker.ros_types import LASER_SCAN, ODOMETRY, STRING, TWIST, WRENCH_STAMPED
 
 TOPIC_LEFT_WRENCH = "/left_ft/wrench"
 TOPIC_RIGHT_WRENCH = "/right_ft/wrench"
@@ -59,21 +61,15 @@ TOPIC_GROUND_TRUTH = "/ground_truth/odom"
 TOPIC_RECORD = "/walker/record"
 TOPIC_STATE = "/walker/state"
 
-WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
-ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
-SCAN_TYPE = "sensor_msgs/msg/LaserScan"
-TWIST_TYPE = "geometry_msgs/msg/Twist"
-STRING_TYPE = "std_msgs/msg/String"
-
 TOPICS: dict[str, str] = {
-    TOPIC_LEFT_WRENCH: WRENCH_TYPE,
-    TOPIC_RIGHT_WRENCH: WRENCH_TYPE,
-    TOPIC_ODOM: ODOMETRY_TYPE,
-    TOPIC_SCAN: SCAN_TYPE,
-    TOPIC_CMD_VEL: TWIST_TYPE,
-    TOPIC_GROUND_TRUTH: ODOMETRY_TYPE,
-    TOPIC_RECORD: STRING_TYPE,
-    TOPIC_STATE: STRING_TYPE,
+    TOPIC_LEFT_WRENCH: WRENCH_STAMPED,
+    TOPIC_RIGHT_WRENCH: WRENCH_STAMPED,
+    TOPIC_ODOM: ODOMETRY,
+    TOPIC_SCAN: LASER_SCAN,
+    TOPIC_CMD_VEL: TWIST,
+    TOPIC_GROUND_TRUTH: ODOMETRY,
+    TOPIC_RECORD: STRING,
+    TOPIC_STATE: STRING,
 }
 """Every topic a run log may hold, with its message type."""
 
@@ -84,7 +80,6 @@ FRAME_MAP = "map"
 FRAME_BASE = "base_link"
 FRAME_LASER = "laser"
 
-_INSTALL_HINT = "pip install 'walker[ros]'"
 _NS = 1_000_000_000
 
 
@@ -180,13 +175,11 @@ def record_json(rec: ControllerRecord, extra: dict[str, Any] | None = None) -> d
 
 def _import_rosbags() -> tuple[Any, Any, Any, Any]:
     # rosbags is optional: the controller, the simulator and the drivers run without it.
-    try:
-        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-        from rosbags.typesys import Stores, get_typestore
-    except ImportError:
-        raise WalkerError(f"writing a run log needs the rosbags package: {_INSTALL_HINT}"
-                          ) from None
-    return Writer, WriterError, StoragePlugin, get_typestore(Stores.ROS2_HUMBLE)
+    rosbag2, typesys = (
+        optional_import(module, package="rosbags", needed_for="writing a run log", extra="ros")
+        for module in ("rosbags.rosbag2", "rosbags.typesys"))
+    return (rosbag2.Writer, rosbag2.WriterError, rosbag2.StoragePlugin,
+            typesys.get_typestore(typesys.Stores.ROS2_HUMBLE))
 
 
 def _is_bag_folder(path: Path) -> bool:
@@ -334,16 +327,16 @@ class RunLog:
         self._Header = T["std_msgs/msg/Header"]
         self._Vector3 = T["geometry_msgs/msg/Vector3"]
         self._Wrench = T["geometry_msgs/msg/Wrench"]
-        self._WrenchStamped = T[WRENCH_TYPE]
+        self._WrenchStamped = T[WRENCH_STAMPED]
         self._Point = T["geometry_msgs/msg/Point"]
         self._Quaternion = T["geometry_msgs/msg/Quaternion"]
         self._Pose = T["geometry_msgs/msg/Pose"]
         self._PoseCov = T["geometry_msgs/msg/PoseWithCovariance"]
-        self._Twist = T[TWIST_TYPE]
+        self._Twist = T[TWIST]
         self._TwistCov = T["geometry_msgs/msg/TwistWithCovariance"]
-        self._Odometry = T[ODOMETRY_TYPE]
-        self._LaserScan = T[SCAN_TYPE]
-        self._String = T[STRING_TYPE]
+        self._Odometry = T[ODOMETRY]
+        self._LaserScan = T[LASER_SCAN]
+        self._String = T[STRING]
         # Unknown covariance (all zeros): shared, never mutated.
         self._cov = np.zeros(36, dtype=np.float64)
         self._no_intensities = np.zeros(0, dtype=np.float32)
@@ -354,14 +347,14 @@ class RunLog:
         use (tens of ms), which must not happen in the middle of a real-time run."""
         empty = self._no_intensities
         samples = {
-            WRENCH_TYPE: self._wrench_msg(0, "", Wrench(0.0)),
-            ODOMETRY_TYPE: self._odometry_msg(0, "", 0.0, 0.0, 0.0, 0.0, 0.0),
-            SCAN_TYPE: self._LaserScan(
+            WRENCH_STAMPED: self._wrench_msg(0, "", Wrench(0.0)),
+            ODOMETRY: self._odometry_msg(0, "", 0.0, 0.0, 0.0, 0.0, 0.0),
+            LASER_SCAN: self._LaserScan(
                 header=self._header(0, ""), angle_min=0.0, angle_max=0.0, angle_increment=0.0,
                 time_increment=0.0, scan_time=0.0, range_min=0.0, range_max=0.0,
                 ranges=empty, intensities=empty),
-            TWIST_TYPE: self._Twist(linear=self._vec(0, 0, 0), angular=self._vec(0, 0, 0)),
-            STRING_TYPE: self._String(data=""),
+            TWIST: self._Twist(linear=self._vec(0, 0, 0), angular=self._vec(0, 0, 0)),
+            STRING: self._String(data=""),
         }
         for msgtype, msg in samples.items():
             self._ts.serialize_cdr(msg, msgtype)

@@ -71,12 +71,10 @@ from numpy.typing import ArrayLike
 
 from walker.config import WrenchConfig
 from walker.errors import InputError
-from walker.messages import Wrench
+from walker.messages import WRENCH_AXES, Wrench
 from walker.record import WrenchInputs
 
 HandleState = Literal["at_rest", "engaged"]
-
-_AXES = ("fx", "fy", "fz", "tx", "ty", "tz")
 
 
 class ChannelBias:
@@ -300,9 +298,11 @@ class HandleReading:
 
 def _axis_slot(axis: str) -> tuple[bool, int]:
     """(is_force, index) of an axis name, resolved once so the per-sample read is a lookup."""
-    if axis not in _AXES:
-        raise InputError(f"unknown wrench axis {axis!r}; expected one of {' '.join(_AXES)}")
-    return axis[0] == "f", "xyz".index(axis[1])
+    if axis not in WRENCH_AXES:
+        raise InputError(f"unknown wrench axis {axis!r}; expected one of "
+                         f"{' '.join(WRENCH_AXES)}")
+    i = WRENCH_AXES.index(axis)
+    return i < 3, i % 3
 
 
 class HandleProcessor:
@@ -420,7 +420,7 @@ class HandleProcessor:
     def check(self, wrench: Wrench) -> None:
         """Raise `InputError` naming the handle and the axis if any value is not finite."""
         values = (*wrench.force_n, *wrench.torque_nm)
-        for axis, v in zip(_AXES, values, strict=True):
+        for axis, v in zip(WRENCH_AXES, values, strict=True):
             if not math.isfinite(v):
                 raise InputError(
                     f"{self.name} handle wrench at t={wrench.stamp_s} s has non-finite "

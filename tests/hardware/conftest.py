@@ -9,7 +9,8 @@ import uuid
 
 import pytest
 
-# The emulators are importable helpers next to these tests (also used by the benchmark).
+# loop_rig.py (the helpers of test_run_loop*.py) is imported by name from this folder; the
+# emulators are part of the package (walker.hardware.emulators).
 sys.path.insert(0, os.path.dirname(__file__))
 
 _channels = itertools.count()

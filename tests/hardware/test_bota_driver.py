@@ -7,8 +7,6 @@ It also waits about 3 s for a sensor reboot when it opens the port: this test co
 from __future__ import annotations
 
 import multiprocessing
-import os
-import sys
 import time
 
 import pytest
@@ -20,8 +18,7 @@ pytestmark = pytest.mark.timeout(40)
 
 
 def _emulator_process(conn, stop) -> None:  # pragma: no cover - runs in the child
-    sys.path.insert(0, os.path.dirname(__file__))
-    from emulators.sensone import SensONEEmulator
+    from walker.hardware.emulators.sensone import SensONEEmulator
 
     with SensONEEmulator(force_n=(4.0, -5.0, 60.0), torque_nm=(0.5, 0.25, -1.0),
                          max_lifetime_s=35) as emu:

@@ -33,7 +33,7 @@ def test_statusword_decoding():
 
 @pytest.fixture
 def bus(can_channel):
-    from emulators.cia402 import CiA402DriveEmulator
+    from walker.hardware.emulators.cia402 import CiA402DriveEmulator
 
     left = CiA402DriveEmulator(can_channel, 1, max_lifetime_s=15).start()
     right = CiA402DriveEmulator(can_channel, 2, start_position=2**31 - 300,
@@ -128,7 +128,7 @@ def test_watchdog_stops_the_drive_when_commands_stop(bus):
 
 
 def test_unsupported_mode_refused(can_channel):
-    from emulators.cia402 import CiA402DriveEmulator
+    from walker.hardware.emulators.cia402 import CiA402DriveEmulator
 
     left = CiA402DriveEmulator(can_channel, 1, supported_modes=(1,), max_lifetime_s=10).start()
     right = CiA402DriveEmulator(can_channel, 2, max_lifetime_s=10).start()
@@ -144,7 +144,7 @@ def test_unsupported_mode_refused(can_channel):
 
 
 def test_missing_node(can_channel):
-    from emulators.cia402 import CiA402DriveEmulator
+    from walker.hardware.emulators.cia402 import CiA402DriveEmulator
 
     left = CiA402DriveEmulator(can_channel, 1, max_lifetime_s=10).start()
     drive = CiA402Drive(CiA402Wheel(1, CPR), CiA402Wheel(5, CPR),

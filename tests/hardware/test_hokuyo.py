@@ -8,9 +8,9 @@ import time
 
 import numpy as np
 import pytest
-from emulators.scip import ScipEmulator, data_block, step_angles, synthetic_room
 
 from walker.errors import HardwareError
+from walker.hardware.emulators.scip import ScipEmulator, data_block, step_angles, synthetic_room
 from walker.hardware.hokuyo import (
     HokuyoLidar,
     HokuyoSettings,

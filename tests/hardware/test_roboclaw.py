@@ -11,9 +11,8 @@ import pytest
 
 pytest.importorskip("serial", reason="pyserial is not installed (walker[hardware])")
 
-from emulators.roboclaw import RoboClawEmulator, crc16_xmodem  # noqa: E402
-
 from walker.errors import HardwareError  # noqa: E402
+from walker.hardware.emulators.roboclaw import RoboClawEmulator, crc16_xmodem  # noqa: E402
 from walker.hardware.interfaces import WheelDrive  # noqa: E402
 from walker.hardware.roboclaw import (  # noqa: E402
     RoboClawDrive,

@@ -87,7 +87,9 @@ def test_stalled_lidar_forbids_forward_motion(emu):
     # threshold + one scan period + scheduling margin (the exact thresholds are checked on a
     # simulated clock in test_run_loop_logic.py; here a loaded CI machine must not flake)
     assert blocked - stall < 0.150 + 0.025 + 0.100
-    window = [c for c in run.after(blocked) if c.t_s < stall + 0.45]
+    # The stall lasts 0.45 s on the emulator's clock; the first scan after it may reach the loop
+    # up to a scheduling delay before `stall + 0.45`, so the window ends 0.1 s early.
+    window = [c for c in run.after(blocked) if c.t_s < stall + 0.45 - 0.1]
     assert window and all(c.status.command.u_mps <= 0.0 for c in window)
     assert all(c.status.gate == "lidar_stale" for c in window)
     assert all(c.speeds_qpps[0] + c.speeds_qpps[1] <= 0 for c in window)
@@ -152,7 +154,8 @@ def _cia402(channel: str):
 @pytest.fixture
 def cia402_bus(can_channel):
     import can
-    from emulators.cia402 import CiA402DriveEmulator
+
+    from walker.hardware.emulators.cia402 import CiA402DriveEmulator
 
     drives = [CiA402DriveEmulator(can_channel, n, max_lifetime_s=20).start() for n in (1, 2)]
     spy = can.Bus(interface="virtual", channel=can_channel, receive_own_messages=False)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from walker.errors import ConfigError, WalkerError
+from walker.errors import ConfigError
 from walker.messages import Wrench
 from walker.runtime import emulation
 from walker.runtime.hardware_io import axis_permutation, canonical_wrench
@@ -94,12 +95,14 @@ def test_canonical_wrench_moves_push_to_fz_and_grip_to_fy(handle, raw, expected)
     assert (w.stamp_s, w.force_n, w.torque_nm) == (1.5, *expected)
 
 
-def test_emulation_needs_a_source_checkout(monkeypatch, tmp_path):
-    monkeypatch.setattr(emulation, "emulators_folder", lambda: tmp_path / "missing")
-    monkeypatch.delitem(sys.modules, "walker.runtime._emulators", raising=False)
-    with pytest.raises(WalkerError, match="--emulate needs the protocol emulators of a source "
-                                          "checkout"):
-        emulation.load_emulator("sensone")
+def test_emulation_uses_the_packaged_emulators():
+    """`walker run --emulate` works from a wheel: the emulators are part of the package."""
+    import walker
+
+    package_dir = Path(walker.__file__).resolve().parent
+    for module in (emulation.sensone, emulation.scip, emulation.roboclaw):
+        assert module.__name__.startswith("walker.hardware.emulators.")
+        assert Path(module.__file__).resolve().is_relative_to(package_dir / "hardware")
 
 
 def test_runtime_imports_no_device_ui_or_physics_library():
@@ -109,7 +112,7 @@ def test_runtime_imports_no_device_ui_or_physics_library():
         "import walker.runtime.robot_io, walker.runtime.hardware_io, walker.runtime.sim_io\n"
         "import walker.runtime.emulation, walker.runlog\n"
         "bad = ('serial', 'can', 'canopen', 'bota_driver', 'rclpy', 'pybullet', 'rich',\n"
-        "       'typer', 'rosbags')\n"
+        "       'typer', 'rosbags', 'tests', 'emulators')\n"
         "print(sorted(m for m in bad if m in sys.modules))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

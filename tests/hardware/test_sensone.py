@@ -11,9 +11,8 @@ import pytest
 
 pytest.importorskip("serial", reason="pyserial is not installed (walker[hardware])")
 
-from emulators.sensone import SensONEEmulator, encode_frame  # noqa: E402
-
 from walker.errors import HardwareError  # noqa: E402
+from walker.hardware.emulators.sensone import SensONEEmulator, encode_frame  # noqa: E402
 from walker.hardware.interfaces import ForceTorqueSensor, SupportsTare  # noqa: E402
 from walker.hardware.sensone import (  # noqa: E402
     FRAME_LEN,

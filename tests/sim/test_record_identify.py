@@ -11,6 +11,7 @@ from walker.cli.app import app
 from walker.sim.record import sensed_dynamics
 
 
+@pytest.mark.slow
 def test_record_then_identify_recovers_the_passive_dynamics(tmp_path):
     runner = CliRunner()
     demos = tmp_path / "demos"

@@ -14,7 +14,8 @@ from rich.console import Console
 from walker.cli.sim_cmd import battery_tables, live_table, summary_table
 from walker.sim import metrics as m
 from walker.sim.battery import summarise
-from walker.sim.harness import CLEARANCE_FIELDS, CLEARANCE_HZ, TRACE_FIELDS, SimRun
+from walker.sim.env import CLEARANCE_FIELDS, CLEARANCE_HZ
+from walker.sim.harness import TRACE_FIELDS, SimRun
 from walker.sim.scenario import find_scenario
 
 SAFETY_KEYS = {

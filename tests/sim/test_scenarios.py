@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from walker.config import WalkerConfig
-from walker.sim.harness import TRACE_FIELDS, SimRun
+from walker.sim.harness import SIM_SAFETY, TRACE_FIELDS, SimRun
 from walker.sim.scenario import builtin_scenarios, find_scenario
 
 SCENARIOS = builtin_scenarios()
@@ -50,12 +50,13 @@ def test_contract(name):
     assert d["states_visited"] and all(
         a != b for a, b in zip(d["states_visited"], d["states_visited"][1:], strict=False))
     assert set(d["time_in_state_s"]) == set(d["states_visited"])
-    assert sum(d["time_in_state_s"].values()) == pytest.approx(2.0 - 0.3, abs=0.03)
+    controlled_s = 2.0 - SIM_SAFETY.tare_s  # the loop's cycles start after the tare
+    assert sum(d["time_in_state_s"].values()) == pytest.approx(controlled_s, abs=0.03)
     assert d["collisions"] == 0
     tr = result.trace
     assert set(tr) == set(TRACE_FIELDS)
-    # ~100 Hz control after the 0.3 s tare
-    assert len(tr["t"]) == pytest.approx(170, abs=2)
+    # ~100 Hz control after the tare
+    assert len(tr["t"]) == pytest.approx(controlled_s * 100, abs=2)
     assert np.all(np.abs(tr["u_cmd"]) <= 1.0 + 1e-9)
     assert np.all(np.abs(tr["omega_cmd"]) <= 1.0 + 1e-9)
 

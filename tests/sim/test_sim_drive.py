@@ -91,6 +91,23 @@ def test_wheel_speed_command_saturates(sim):
             params.max_wheel_speed_radps * params.rear_wheel_radius_m, rel=0.01)
 
 
+def test_saturated_turn_keeps_its_arc(sim):
+    # r = 0.1, T = 0.5, limit 15 rad/s: u = 1.2, omega = 3 asks (4.5, 19.5) rad/s; both wheels
+    # are scaled by 15 / 19.5 (walker.kinematics), so u / omega stays 0.4 m (clipping the
+    # right wheel alone would give (4.5, 15), a wider arc).
+    with sim() as robot:
+        robot.apply_command(Command(1.2, 3.0))
+        left, right = robot.commanded_wheel_speeds
+        assert (left, right) == pytest.approx((45 / 13, 15.0))
+        u, omega = robot.kinematics.twist(left, right)
+        assert u / omega == pytest.approx(0.4)
+        robot.engine.step(480)  # 2 s
+        odom = robot.read_odometry()
+    # The wheels run the scaled command: (12/13 m/s, 30/13 rad/s) by the encoders. (The ground
+    # truth slides at this 2.1 m/s^2 of lateral acceleration, which is friction, not drive.)
+    assert (odom.v_mps, odom.omega_radps) == pytest.approx((12 / 13, 30 / 13), rel=0.02)
+
+
 def test_unmotorised_push_approaches_the_closed_form_speed(sim):
     pd = passive_dynamics(RollatorParams())
     force = 2 * 10.0

@@ -7,10 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from walker.config import GridConfig, LidarConfig
+from walker.beam_model import reported_ranges
+from walker.config import GridConfig, LidarConfig, ShieldConfig
 from walker.maps import OccupancyMap, load_map, shipped_map
 from walker.messages import Pose2D
 from walker.raycast import cast_rays, cast_scan, lidar_pose_in_map
+from walker.scan_validity import assess_scan
 
 RES = 0.05
 EXACT = LidarConfig(noise_std_m=0.0)
@@ -103,19 +105,22 @@ def test_leaving_the_map_gives_inf() -> None:
     assert np.isinf(scan.ranges[540])
 
 
-def test_closer_than_range_min_is_nan() -> None:
+def test_closer_than_range_min_is_minus_inf() -> None:
     # Lidar 0.03 m in front of the wall face, range_min 0.06: beams with 0.03 / cos(theta)
-    # < 0.06, i.e. |theta| < 60 deg, are invalid; the others hit at 0.03 / cos(theta).
+    # < 0.06, i.e. |theta| < 60 deg, are too close (REP 117: -inf); the others hit at
+    # 0.03 / cos(theta).
     scan = cast_scan(wall_map(), Pose2D(2.97, 2.6, 0.0), EXACT)
     theta = np.abs(scan.angles)
-    assert np.isnan(scan.ranges[theta < math.radians(59.9)]).all()
+    assert np.isneginf(scan.ranges[theta < math.radians(59.9)]).all()
+    assert not np.isnan(scan.ranges).any()
     valid = (theta > math.radians(60.1)) & (theta < math.radians(85))
     np.testing.assert_allclose(scan.ranges[valid], 0.03 / np.cos(theta[valid]), atol=1e-9)
 
 
-def test_lidar_inside_an_occupied_cell_is_all_nan() -> None:
+def test_lidar_inside_an_occupied_cell_is_all_too_close() -> None:
     scan = cast_scan(wall_map(), Pose2D(3.1, 2.6, 0.0), EXACT)
-    assert np.isnan(scan.ranges).all()
+    assert np.isneginf(scan.ranges).all()
+    assert assess_scan(scan, GridConfig(), ShieldConfig()).blind
     assert (cast_rays(wall_map(), 3.1, 2.6, [0.0, 2.0], 20.0) == 0.0).all()
 
 
@@ -152,12 +157,13 @@ def test_noise_only_with_rng_and_with_the_configured_std() -> None:
     assert not np.array_equal(noisy.ranges, different.ranges)
 
 
-def test_noise_keeps_inf_and_nan() -> None:
+def test_noise_keeps_no_return_and_too_close() -> None:
     lidar = LidarConfig(noise_std_m=0.05)
     clean = cast_scan(wall_map(), Pose2D(2.97, 2.6, 0.0), lidar)
     noisy = cast_scan(wall_map(), Pose2D(2.97, 2.6, 0.0), lidar, rng=np.random.default_rng(1))
-    np.testing.assert_array_equal(np.isnan(noisy.ranges), np.isnan(clean.ranges))
-    np.testing.assert_array_equal(np.isinf(noisy.ranges), np.isinf(clean.ranges))
+    assert np.isneginf(clean.ranges).any() and np.isposinf(clean.ranges).any()
+    np.testing.assert_array_equal(np.isneginf(noisy.ranges), np.isneginf(clean.ranges))
+    np.testing.assert_array_equal(np.isposinf(noisy.ranges), np.isposinf(clean.ranges))
     finite = np.isfinite(noisy.ranges)
     assert (noisy.ranges[finite] >= lidar.range_min_m).all()
 
@@ -292,3 +298,36 @@ def test_readme_poses_straight_ahead(name: str, pose: tuple[float, float, float]
     m = load_map(shipped_map(name))
     scan = cast_scan(m, lidar_pose_in_map(Pose2D(*pose), GridConfig()), EXACT)
     assert scan.ranges[540] == pytest.approx(ahead, abs=1e-9)
+
+
+# --- the beam model shared with the simulated lidar (walker.beam_model) ----------------------
+
+
+def test_beam_model_by_hand() -> None:
+    # range_min 0.5, range_max 4: no hit and beyond range -> +inf, closer than range_min (0
+    # included) -> -inf, a return is kept, range_max itself stays (scan_validity: no return).
+    lidar = LidarConfig(range_min_m=0.5, range_max_m=4.0, noise_std_m=0.0)
+    hits = np.array([np.inf, 4.5, 4.0, 2.0, 0.5, 0.49, 0.0])
+    out = reported_ranges(hits, lidar)
+    np.testing.assert_array_equal(out, [np.inf, np.inf, 4.0, 2.0, 0.5, -np.inf, -np.inf])
+    assert hits[1] == 4.5  # the input is not modified
+
+
+def test_beam_model_noise_only_on_returns_and_clipped() -> None:
+    lidar = LidarConfig(range_min_m=0.5, range_max_m=4.0, noise_std_m=1.0)
+    hits = np.array([np.inf, 0.1, 0.6, 2.0, 3.9])
+    out = reported_ranges(hits, lidar, np.random.default_rng(3))
+    noise = np.random.default_rng(3).normal(0.0, 1.0, hits.size)  # one draw for every beam
+    assert out[0] == np.inf and out[1] == -np.inf
+    np.testing.assert_allclose(out[2:], np.clip(hits[2:] + noise[2:], 0.5, 4.0))
+    assert ((out[2:] >= 0.5) & (out[2:] <= 4.0)).all()
+
+
+def test_cast_scan_reports_through_the_beam_model() -> None:
+    lidar = LidarConfig(noise_std_m=0.03)
+    pose = Pose2D(2.97, 2.6, 0.0)
+    beams = lidar.angle_min_rad + lidar.angle_increment_rad * np.arange(lidar.n_beams)
+    hits = cast_rays(wall_map(), pose.x_m, pose.y_m, beams, lidar.range_max_m)
+    scan = cast_scan(wall_map(), pose, lidar, rng=np.random.default_rng(8))
+    np.testing.assert_array_equal(scan.ranges,
+                                  reported_ranges(hits, lidar, np.random.default_rng(8)))

@@ -225,10 +225,10 @@ from rosbags.rosbag2 import StoragePlugin  # noqa: E402
 from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
+from walker import ros_types  # noqa: E402
+
 EPOCH_NS = 1_700_000_000 * 10**9
-WRENCH = "geometry_msgs/msg/WrenchStamped"
-ODOM = "nav_msgs/msg/Odometry"
-JOINTS = "sensor_msgs/msg/JointState"
+WRENCH, ODOM, JOINTS = ros_types.WRENCH_STAMPED, ros_types.ODOMETRY, ros_types.JOINT_STATE
 
 
 class Msgs:
@@ -249,15 +249,15 @@ class Msgs:
 
     def wrench(self, ns: int, fz: float):
         w = self.T["geometry_msgs/msg/Wrench"](force=self.vec(1.0, 2.0, fz), torque=self.vec())
-        return self.T["geometry_msgs/msg/WrenchStamped"](header=self.header(ns, "ft"), wrench=w)
+        return self.T[WRENCH](header=self.header(ns, "ft"), wrench=w)
 
     def odom(self, ns: int, v: float, w: float):
         T = self.T
         pose = T["geometry_msgs/msg/Pose"](
             position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
             orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
-        twist = T["geometry_msgs/msg/Twist"](linear=self.vec(v), angular=self.vec(z=w))
-        return T["nav_msgs/msg/Odometry"](
+        twist = T[ros_types.TWIST](linear=self.vec(v), angular=self.vec(z=w))
+        return T[ODOM](
             header=self.header(ns, "odom"), child_frame_id="base_link",
             pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
             twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist,
@@ -265,7 +265,7 @@ class Msgs:
 
     def joints(self, ns: int, names: list[str], vel: list[float]):
         n = len(names)
-        return self.T["sensor_msgs/msg/JointState"](
+        return self.T[JOINTS](
             header=self.header(ns, "base"), name=names, position=np.zeros(n),
             velocity=np.asarray(vel, dtype=np.float64), effort=np.zeros(n))
 
@@ -496,5 +496,5 @@ def test_missing_rosbags_says_how_to_install(tmp_path, monkeypatch):
     path = small_bag(tmp_path)
     monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)
     with pytest.raises(RecordingError, match=r"forward_slow_1\.bag: reading ROS bags needs the "
-                       r"rosbags package: pip install 'walker\[ros\]'"):
+                       r"'rosbags' package, .*install it with: pip install 'walker\[ros\]'"):
         load_recording(path)

@@ -260,6 +260,7 @@ def test_bad_stamp_and_write_after_close(tmp_path):
 
 def test_missing_rosbags_says_how_to_install(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "rosbags.rosbag2", None)
-    with pytest.raises(WalkerError, match=r"rosbags package: pip install 'walker\[ros\]'"):
+    with pytest.raises(WalkerError, match=r"writing a run log needs the 'rosbags' package, .*"
+                       r"install it with: pip install 'walker\[ros\]'"):
         RunLog(tmp_path / "run")
     assert not (tmp_path / "run").exists()

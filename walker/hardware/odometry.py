@@ -1,12 +1,8 @@
-"""Differential-drive odometry from the rear-wheel encoders, and its inverse (SPEC 1, SPEC 11).
+"""Wheel odometry from the rear-wheel encoders, and wheel rates for commands (SPEC 1, SPEC 11).
 
-The i-Walk drives its two rear wheels; the front casters are passive. With wheel radius r and
-track b (distance between the rear wheel contact points), wheel rates w_l, w_r (rad/s) give
-
-    v     = r (w_l + w_r) / 2          (m/s, robot x forward)
-    omega = r (w_r - w_l) / b          (rad/s, positive turns left)
-
-and the inverse `w_l = (v - omega b / 2) / r`, `w_r = (v + omega b / 2) / r`.
+The kinematics (twist <-> wheel rates, and the one saturation rule that keeps the curvature)
+are `walker.kinematics.DiffDrive`; `WheelGeometry` is that class under the name the drivers
+use, and `wheels_to_twist`, `twist_to_wheels` and `command_to_wheels` call it.
 
 Encoders count in fixed-width registers (32-bit on the RoboClaw and in CiA 402 object 0x6064)
 that wrap; `EncoderUnwrapper` turns raw register values into a continuous count, assuming less
@@ -16,81 +12,33 @@ than half a register turn between two reads (true by many orders of magnitude at
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
-from walker.errors import ConfigError, InputError
+from walker.errors import InputError
 from walker.hardware.interfaces import EncoderReading
+from walker.kinematics import DiffDrive
 from walker.messages import Command, Odometry
 
-
-@dataclass(frozen=True)
-class WheelGeometry:
-    """Geometry of the driven rear axle.
-
-    Attributes:
-        wheel_radius_m: rolling radius of each rear wheel, m.
-        track_m: distance between the two rear wheels' contact points, m.
-    """
-
-    wheel_radius_m: float
-    track_m: float
-
-    def __post_init__(self) -> None:
-        for name in ("wheel_radius_m", "track_m"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"wheels.{name} must be a positive number, got {value!r}")
+WheelGeometry = DiffDrive
+"""The driven rear axle (wheel radius, track): `walker.kinematics.DiffDrive`."""
 
 
 def wheels_to_twist(left_radps: float, right_radps: float,
-                    geometry: WheelGeometry) -> tuple[float, float]:
-    """Robot velocity from wheel rates.
-
-    Args:
-        left_radps, right_radps: wheel rates, rad/s, positive rolling forward.
-        geometry: the rear axle.
-
-    Returns:
-        (v, omega): forward speed in m/s and yaw rate in rad/s (positive left).
-    """
-    r = geometry.wheel_radius_m
-    return r * (left_radps + right_radps) / 2.0, r * (right_radps - left_radps) / geometry.track_m
+                    geometry: DiffDrive) -> tuple[float, float]:
+    """(v, omega) in m/s and rad/s from wheel rates in rad/s: `DiffDrive.twist`."""
+    return geometry.twist(left_radps, right_radps)
 
 
-def twist_to_wheels(v_mps: float, omega_radps: float, geometry: WheelGeometry,
+def twist_to_wheels(v_mps: float, omega_radps: float, geometry: DiffDrive,
                     max_wheel_radps: float | None = None) -> tuple[float, float]:
-    """Wheel rates that realise a robot velocity (the inverse of `wheels_to_twist`).
-
-    Args:
-        v_mps: forward speed, m/s.
-        omega_radps: yaw rate, rad/s, positive left.
-        geometry: the rear axle.
-        max_wheel_radps: if given, both rates are scaled down by the same factor so the faster
-            wheel stays within it; the path curvature v/omega is kept (a uniform slow-down is
-            safer for a walking user than a changed direction).
-
-    Returns:
-        (left_radps, right_radps).
-    """
-    if not (math.isfinite(v_mps) and math.isfinite(omega_radps)):
-        raise InputError(f"velocity command must be finite, got v={v_mps}, omega={omega_radps}")
-    half = omega_radps * geometry.track_m / 2.0
-    left = (v_mps - half) / geometry.wheel_radius_m
-    right = (v_mps + half) / geometry.wheel_radius_m
-    if max_wheel_radps is not None:
-        if not max_wheel_radps > 0:
-            raise InputError(f"max_wheel_radps must be > 0, got {max_wheel_radps}")
-        peak = max(abs(left), abs(right))
-        if peak > max_wheel_radps:
-            scale = max_wheel_radps / peak
-            left, right = left * scale, right * scale
-    return left, right
+    """(left, right) wheel rates in rad/s for a twist: `DiffDrive.wheel_speeds` (with a limit,
+    both wheels are scaled by one factor, keeping the curvature)."""
+    return geometry.wheel_speeds(v_mps, omega_radps, max_wheel_radps)
 
 
-def command_to_wheels(command: Command, geometry: WheelGeometry,
+def command_to_wheels(command: Command, geometry: DiffDrive,
                       max_wheel_radps: float | None = None) -> tuple[float, float]:
-    """Wheel rates (rad/s) for a controller `Command`; see `twist_to_wheels`."""
-    return twist_to_wheels(command.u_mps, command.omega_radps, geometry, max_wheel_radps)
+    """Wheel rates (rad/s) for a controller `Command`; see `DiffDrive.wheel_speeds`."""
+    return geometry.wheel_speeds(command.u_mps, command.omega_radps, max_wheel_radps)
 
 
 class EncoderUnwrapper:
@@ -143,7 +91,7 @@ class WheelOdometry:
         geometry: the rear axle.
     """
 
-    def __init__(self, geometry: WheelGeometry) -> None:
+    def __init__(self, geometry: DiffDrive) -> None:
         self.geometry = geometry
         self.reset()
 
@@ -163,11 +111,8 @@ class WheelOdometry:
         dt = reading.stamp_s - last.stamp_s
         if dt <= 0:
             return self._odom
-        r = self.geometry.wheel_radius_m
-        d_left = (reading.left_rad - last.left_rad) * r
-        d_right = (reading.right_rad - last.right_rad) * r
-        ds = (d_left + d_right) / 2.0
-        dyaw = (d_right - d_left) / self.geometry.track_m
+        ds, dyaw = self.geometry.twist(reading.left_rad - last.left_rad,
+                                       reading.right_rad - last.right_rad)
         mid = self._odom.yaw_rad + dyaw / 2.0
         yaw = math.remainder(self._odom.yaw_rad + dyaw, math.tau)
         self._odom = Odometry(

@@ -8,7 +8,8 @@ Modules:
         safety thresholds; strict loading with `${ENV_VAR}` substitution.
     hardware_io: `HardwareIO`, the device drivers of `walker.hardware` behind a profile.
     sim_io: `SimIO`, the PyBullet rollator in real time with a scripted user.
-    emulation: starts the protocol emulators of a source checkout, for `walker run --emulate`.
+    emulation: `EmulatedRobot`, the protocol emulators of `walker.hardware.emulators` behind
+        `emulated.yaml`, for `walker run --emulate`.
 
 Importing this package imports no device library, PyBullet, rich or rosbags; each is imported
 by the module that needs it, when it is used.

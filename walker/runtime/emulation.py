@@ -1,11 +1,8 @@
 """The emulated robot behind `worlds/robots/emulated.yaml`, for `walker run --emulate` (SPEC 11).
 
-The protocol emulators are test helpers: they live in `tests/hardware/emulators/` of a source
-checkout and are not installed with the package (a wheel carries no tests). This module finds
-them next to the `walker` package of an editable install or a fresh clone, and loads them under
-a private module name (`walker.runtime._emulators`), without changing `sys.path` and without
-putting a generic top-level name like `tests` or `emulators` into `sys.modules`. Without a
-checkout it raises a `WalkerError` saying so.
+The protocol emulators are part of the package (`walker.hardware.emulators`), so this works
+from an installed wheel as from a source checkout. The ones used here need only the standard
+library and numpy (the drivers talking to them need pyserial, the `hardware` extra).
 
 `EmulatedRobot` starts what `emulated.yaml` expects, in this process:
 
@@ -23,48 +20,14 @@ emulators, so that a run without hardware moves the emulated wheels.
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import math
-import sys
 import threading
-from pathlib import Path
-from types import ModuleType
 from typing import Any
 
-from walker.errors import WalkerError
-
-_PACKAGE = "walker.runtime._emulators"
+from walker.hardware.emulators import roboclaw, scip, sensone
 
 ROOM_M = {"x_min": -2.0, "x_max": 12.0, "y_min": -4.0, "y_max": 4.0}
 """The emulated lidar's room, lidar frame, m: open enough ahead for the Normal state."""
-
-
-def emulators_folder() -> Path:
-    """Where the emulators of a source checkout are (they may be missing)."""
-    return Path(__file__).resolve().parents[2] / "tests" / "hardware" / "emulators"
-
-
-def load_emulator(name: str) -> ModuleType:
-    """Import one emulator module (`sensone`, `scip`, `roboclaw`, `cia402`) of the checkout.
-
-    Raises:
-        WalkerError: not a source checkout (no `tests/hardware/emulators/`).
-    """
-    folder = emulators_folder()
-    if not (folder / "__init__.py").is_file():
-        raise WalkerError(
-            "--emulate needs the protocol emulators of a source checkout "
-            f"(tests/hardware/emulators/, looked in {folder}); clone the repository and "
-            "install it with pip install -e '.[test]'")
-    if _PACKAGE not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            _PACKAGE, folder / "__init__.py", submodule_search_locations=[str(folder)])
-        assert spec is not None and spec.loader is not None
-        package = importlib.util.module_from_spec(spec)
-        sys.modules[_PACKAGE] = package
-        spec.loader.exec_module(package)
-    return importlib.import_module(f"{_PACKAGE}.{name}")
 
 
 class EmulatedRobot:
@@ -75,9 +38,6 @@ class EmulatedRobot:
     """
 
     def __init__(self, *, lifetime_s: float = 24 * 3600.0) -> None:
-        sensone = load_emulator("sensone")
-        scip = load_emulator("scip")
-        roboclaw = load_emulator("roboclaw")
         self.left_ft: Any = sensone.SensONEEmulator(max_lifetime_s=lifetime_s)
         self.right_ft: Any = sensone.SensONEEmulator(max_lifetime_s=lifetime_s)
         self.lidar: Any = scip.ScipEmulator(lambda t: scip.synthetic_room(t, **ROOM_M),

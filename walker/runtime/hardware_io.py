@@ -11,7 +11,8 @@ the raw drivers:
   So two sensors mounted differently feed one controller configuration, and the run log's
   `wrench.force.z` is the push, as `walker identify` reads it (CONTRACTS.md).
 - Odometry from the encoders (`walker.hardware.odometry.WheelOdometry`) and wheel speeds from
-  commands (`command_to_wheels`, scaled down to the wheel speed limit keeping the curvature).
+  commands (`walker.kinematics.DiffDrive.wheel_speeds`, scaled down to the wheel speed limit
+  keeping the curvature).
 
 Device libraries are imported by the drivers when they open (`pip install 'walker[hardware]'`).
 """
@@ -25,17 +26,19 @@ from typing import Any
 
 from walker.errors import HardwareError
 from walker.hardware.interfaces import ForceTorqueSensor, Lidar, SensorCounters, WheelDrive
-from walker.hardware.odometry import WheelGeometry, WheelOdometry, command_to_wheels
-from walker.messages import Command, LaserScan, Odometry, Wrench
+from walker.hardware.odometry import WheelOdometry
+from walker.kinematics import DiffDrive
+from walker.messages import WRENCH_AXES, Command, LaserScan, Odometry, Wrench
+from walker.optional import optional_import
+from walker.ros_types import WRENCH_STAMPED, python_class
 from walker.runtime.profile import HandleSensor, RobotProfile
 
-_AXES = ("fx", "fy", "fz", "tx", "ty", "tz")
-_PUSH_SLOT, _GRIP_SLOT = 2, 1  # fz, fy
+_PUSH_SLOT, _GRIP_SLOT = WRENCH_AXES.index("fz"), WRENCH_AXES.index("fy")
 
 
 def axis_permutation(handle: HandleSensor) -> tuple[tuple[int, float], ...]:
     """(source axis index, sign) for each canonical axis fx, fy, fz, tx, ty, tz."""
-    push, grip = _AXES.index(handle.push_axis), _AXES.index(handle.grip_axis)
+    push, grip = WRENCH_AXES.index(handle.push_axis), WRENCH_AXES.index(handle.grip_axis)
     rest = iter(i for i in range(6) if i not in (push, grip))
     out: list[tuple[int, float]] = []
     for slot in range(6):
@@ -56,7 +59,7 @@ def canonical_wrench(w: Wrench, permutation: tuple[tuple[int, float], ...]) -> W
 
 
 class RosWrenchSensor:
-    """A handle sensor published on a ROS 2 `geometry_msgs/WrenchStamped` topic (rclpy).
+    """A handle sensor published on a ROS 2 `geometry_msgs/msg/WrenchStamped` topic (rclpy).
 
     Messages are stamped on receipt with `time.monotonic()`, like the serial readers; the
     subscription is spun in a background thread. Needs a sourced ROS 2 environment.
@@ -76,18 +79,17 @@ class RosWrenchSensor:
         self._thread: threading.Thread | None = None
 
     def open(self) -> None:
-        try:
-            import rclpy
-            import rclpy.executors as executors
-            from geometry_msgs import msg as msgs
-        except ImportError as exc:
-            raise HardwareError(f"{self.name}: the ros F/T backend needs rclpy and geometry_msgs "
-                                f"from a ROS 2 installation ({exc}); source its setup.bash "
-                                "first") from None
+        module, cls = python_class(WRENCH_STAMPED)
+        rclpy, executors, msgs = (
+            optional_import(name, package=name.split(".")[0],
+                            needed_for=f"{self.name} (ros F/T backend)",
+                            install="source a ROS 2 installation's setup.bash first",
+                            error=HardwareError)
+            for name in ("rclpy", "rclpy.executors", module))
         if not rclpy.ok():
             rclpy.init()
         self._node = rclpy.create_node(f"walker_{self.name.replace(' ', '_')}")
-        self._node.create_subscription(msgs.WrenchStamped, self.topic, self._on_message, 10)
+        self._node.create_subscription(getattr(msgs, cls), self.topic, self._on_message, 10)
         self._executor = executors.SingleThreadedExecutor()
         self._executor.add_node(self._node)
         self._thread = threading.Thread(target=self._executor.spin, daemon=True,
@@ -185,7 +187,7 @@ class HardwareIO:
         self._drive = drive
         self._perm = (axis_permutation(profile.ft.left), axis_permutation(profile.ft.right))
         geo = profile.geometry
-        self.geometry = WheelGeometry(geo.wheel_radius_m, geo.track_m)
+        self.geometry = DiffDrive(geo.wheel_radius_m, geo.track_m)
         self._odometry = WheelOdometry(self.geometry)
         self._odom: Odometry | None = None
         self._opened: list[Any] = []
@@ -258,8 +260,8 @@ class HardwareIO:
     def send_command(self, command: Command) -> None:
         if not (math.isfinite(command.u_mps) and math.isfinite(command.omega_radps)):
             raise HardwareError(f"non-finite command {command}")
-        left, right = command_to_wheels(command, self.geometry,
-                                        self.profile.limits.max_wheel_speed_radps)
+        left, right = self.geometry.wheel_speeds(command.u_mps, command.omega_radps,
+                                                 self.profile.limits.max_wheel_speed_radps)
         self.drive.command_wheels(left, right)
 
     def enable(self) -> None:

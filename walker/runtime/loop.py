@@ -36,9 +36,16 @@ Safety rules, checked every cycle in this order (each is counted in `SafetyCount
   admittance coasts down, the push being gone.
 - No scan, or a scan older than `lidar_stale_s` (150 ms: six scans): no forward motion,
   `u <= 0`; turning and backing away stay possible.
-- Limits last (`CommandLimiter`): speed limits, then acceleration limits on speeding up only.
-  A stop (towards zero) is never slowed down, so a safety rule takes effect in the same cycle;
-  the limiter also keeps a released safety stop from jumping back to the controller's speed.
+- Limits: the controller's one `CommandLimiter` (speed limits, then acceleration limits on
+  speeding up only) runs inside `Controller.step`; the gates above only stop (towards zero),
+  which the limiter never slows down, so a safety rule takes effect in the same cycle. The
+  command sent is handed back (`Controller.command_sent`), so the limiter ramps from it: a
+  released stop does not jump back to the controller's speed.
+
+The simulator runs this same loop: on a simulated clock (`walker.sim.clock_io.SimClockIO`,
+`clock` and `sleep` its own) for `walker sim`, paced to the wall clock for `walker run`. A robot
+IO that has `read_map_pose()` (a localiser; the simulator's true pose when a scenario fuses its
+map) gives the controller its pose in the static map (SPEC 7).
 
 Ctrl-C and SIGTERM are the caller's: it sets `stop` (a `threading.Event`); the loop finishes
 the cycle and shuts down as above. The run log is written by a background thread (serialising
@@ -62,7 +69,6 @@ from walker.config import LimitsConfig
 from walker.controller import Controller
 from walker.errors import ConfigError, HardwareError, InputError
 from walker.hardware.interfaces import SensorCounters
-from walker.limits import CommandLimiter
 from walker.messages import Command, Odometry, Wrench
 from walker.record import ControllerRecord
 from walker.runtime.robot_io import RobotIO, SupportsGroundTruth
@@ -224,6 +230,7 @@ class CycleStatus:
         blind: the lidar counted as blind (SPEC 12.2).
         clearance_m: the shield's footprint-to-obstacle distance at the last scan (inf: none
             within reach).
+        record: the controller's full record of the cycle (None when it was not stepped).
     """
 
     cycle: int
@@ -244,6 +251,7 @@ class CycleStatus:
     shield: str = "-"
     blind: bool = False
     clearance_m: float = math.inf
+    record: ControllerRecord | None = None
 
 
 @dataclass(frozen=True)
@@ -386,7 +394,8 @@ class ControlLoop:
         io: the robot (hardware or simulator).
         controller: the controller; it is tared during start-up.
         safety: thresholds of the safety rules.
-        limits: the base's limits, applied last.
+        limits: the base's limits; they must be the controller's (`config.limits`), whose
+            limiter is the one every command goes through.
         loop: timing.
         log: a `walker.runlog.RunLog` (or anything with its methods) to write; the loop closes
             it at shutdown.
@@ -419,7 +428,9 @@ class ControlLoop:
         self.io = io
         self.controller = controller
         self.safety = safety or SafetyConfig()
-        self.limiter = CommandLimiter(limits or controller.config.limits)
+        if limits is not None and limits != controller.config.limits:
+            raise ConfigError("the loop's limits differ from the controller's config.limits; "
+                              "configure the limits once, in the controller's configuration")
         self.loop_config = loop or LoopConfig()
         self._log = log
         self._on_armed = on_armed
@@ -575,6 +586,7 @@ class ControlLoop:
         spin = self.loop_config.spin_s
         counters = self.counters
         has_truth = isinstance(io, SupportsGroundTruth)
+        read_map_pose = getattr(io, "read_map_pose", None)
 
         starts: list[float] = []
         jitters: list[float] = []
@@ -682,7 +694,8 @@ class ControlLoop:
                 else:
                     base = odom if odom is not None else Odometry(start)
                     try:
-                        rec = ctl.step(left, right, scan, replace(base, stamp_s=start), dt)
+                        rec = ctl.step(left, right, scan, replace(base, stamp_s=start), dt,
+                                       map_pose=read_map_pose() if read_map_pose else None)
                         raw = rec.command
                     except InputError:
                         counters.input_errors += 1
@@ -699,8 +712,8 @@ class ControlLoop:
                     cmd = Command(0.0, cmd.omega_radps)
                 if gate in ("ft_stale", "hands_off"):
                     cmd = _ZERO
-                cmd = self.limiter.limit(cmd, dt)
                 io.send_command(cmd)
+                ctl.command_sent(cmd)
                 sent = clock()
                 moving = cmd.u_mps != 0.0 or cmd.omega_radps != 0.0
                 if fresh:
@@ -764,7 +777,8 @@ class ControlLoop:
                     ft_age_s=ft_age, lidar_age_s=lidar_age,
                     shield=rec.shield.reason if rec and rec.shield else "-",
                     blind=rec.blind if rec else False,
-                    clearance_m=rec.shield.clearance_m if rec and rec.shield else math.inf)
+                    clearance_m=rec.shield.clearance_m if rec and rec.shield else math.inf,
+                    record=rec)
                 self.status = status
                 if self._on_cycle is not None:
                     self._on_cycle(status)

@@ -42,9 +42,9 @@ import yaml
 
 from walker.config import LimitsConfig, WalkerConfig, build_dataclass, read_yaml
 from walker.errors import ConfigError
+from walker.messages import WRENCH_AXES
 from walker.runtime.loop import SafetyConfig
 
-_AXES = ("fx", "fy", "fz", "tx", "ty", "tz")
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")
 
 
@@ -72,8 +72,8 @@ class HandleSensor:
 
     def __post_init__(self) -> None:
         for name in ("push_axis", "grip_axis"):
-            if getattr(self, name) not in _AXES:
-                raise ConfigError(f"{name} must be one of {', '.join(_AXES)}, got "
+            if getattr(self, name) not in WRENCH_AXES:
+                raise ConfigError(f"{name} must be one of {', '.join(WRENCH_AXES)}, got "
                                   f"{getattr(self, name)!r}")
         if self.push_axis == self.grip_axis:
             raise ConfigError(f"push_axis and grip_axis must differ, both are {self.push_axis!r}")

@@ -1,8 +1,9 @@
 """The simulated rollator behind the `RobotIO` interface, in real time (SPEC 10, 11).
 
-`SimIO` runs the PyBullet layer (`walker.sim`: engine, world from a shipped map, rollator with
-its F/T, odometry and lidar sensors) in its own thread, paced to the wall clock, the way a real
-robot runs beside the control loop: the loop sees sensor samples appear at their rates, stamped
+`SimIO` runs the simulated-robot environment (`walker.sim.env.SimEnv`, the same one `walker sim`
+steps on its simulated clock: world from a map, rollator with its F/T, odometry and lidar
+sensors, the user) in its own thread, paced to the wall clock, the way a real robot runs beside
+the control loop: the loop sees sensor samples appear at their rates, stamped
 with `time.monotonic()` when they are produced, and its commands act on the drives whenever
 they come. If the physics cannot keep up, samples arrive late and the loop's staleness rules
 react as they would on the robot.
@@ -27,8 +28,6 @@ import threading
 import time
 from typing import Any
 
-import numpy as np
-
 from walker.errors import SimulationError
 from walker.hardware.interfaces import SensorCounters
 from walker.messages import Command, LaserScan, Odometry, Pose2D, Wrench
@@ -49,11 +48,15 @@ class SimIO:
         seed: seed of the sensor noise and the user's disturbances.
         max_steps_per_tick: physics steps run at most before the thread lets the loop in; when
             the physics falls further behind, simulated time slips (counted in `slip_s`).
+        scenario: a `walker.sim.scenario.Scenario` whose map, start and user to simulate
+            instead of `map_name`, `pose` and `user` (its user's clock starts when the drives
+            are enabled, after the tare).
     """
 
     def __init__(self, *, map_name: str = DEFAULT_MAP, pose: Pose2D = DEFAULT_POSE,
                  user: Any | None = None, gui: bool = False, seed: int = 0,
-                 max_steps_per_tick: int = 12) -> None:
+                 max_steps_per_tick: int = 12, scenario: Any | None = None) -> None:
+        self.scenario = scenario
         self.map_name = map_name
         self.pose = pose
         self.user_spec = user
@@ -158,60 +161,54 @@ class SimIO:
                 "lidar": SensorCounters(frames_ok=scans)}
 
     # ---- the simulation thread ---------------------------------------------------------------
-    def _build(self) -> tuple[Any, Any, Any]:
-        from walker.maps import load_map, shipped_map, shipped_map_names
-        from walker.sim.engine import EngineConfig, SimEngine
-        from walker.sim.rollator import SimRollator
-        from walker.sim.scenario import UserSpec
-        from walker.sim.user import make_user
-        from walker.sim.world import SimWorld
+    def _build(self) -> Any:
+        from walker.sim.engine import EngineConfig
+        from walker.sim.env import SimEnv
+        from walker.sim.scenario import Scenario, UserSpec
 
-        path = shipped_map(self.map_name) if self.map_name in shipped_map_names() \
-            else self.map_name
-        occ = load_map(path)
-        rng = np.random.default_rng(self.seed)
-        engine = SimEngine(EngineConfig(gui=self.gui))
+        spec = self.user_spec
+        if spec is None:
+            ahead = (self.pose.x_m + 10.0 * math.cos(self.pose.yaw_rad),
+                     self.pose.y_m + 10.0 * math.sin(self.pose.yaw_rad))
+            spec = UserSpec(kind="walker", speed_mps=0.5, waypoints=(ahead,))
+        scenario = self.scenario or Scenario(
+            name="walker run", map=self.map_name,
+            start=(self.pose.x_m, self.pose.y_m, self.pose.yaw_rad), duration_s=1e9, user=spec)
+        env = SimEnv(scenario, engine=EngineConfig(gui=self.gui), user_clock_at_enable=True)
+        env.reset(self.seed)
         try:
-            world = SimWorld(engine, occ)
-            robot = SimRollator(engine, world, self.pose, rng=rng.spawn(1)[0], motorised=False)
-            spec = self.user_spec
-            if spec is None:
-                ahead = (self.pose.x_m + 10.0 * math.cos(self.pose.yaw_rad),
-                         self.pose.y_m + 10.0 * math.sin(self.pose.yaw_rad))
-                spec = UserSpec(kind="walker", speed_mps=0.5, waypoints=(ahead,))
-            user = make_user(spec, robot.params.handle_offset_m, rng.spawn(1)[0])
-            engine.step(48)  # settle on the floor
+            for _ in range(48):  # settle on the floor
+                env.step()
         except BaseException:
-            engine.close()
+            env.close()
             raise
-        return engine, robot, user
+        return env
 
     def _run(self) -> None:
         try:
-            engine, robot, user = self._build()
+            env = self._build()
         except Exception as exc:  # noqa: BLE001 - reported to open() with its reason
             self._error = f"cannot build the simulation: {type(exc).__name__}: {exc}"
             self._ready.set()
             return
         try:
             self._ready.set()
-            self._simulate(engine, robot, user)
+            self._simulate(env)
         except Exception as exc:  # noqa: BLE001 - the loop sees it through fault()
             self._error = f"simulation failed: {type(exc).__name__}: {exc}"
         finally:
-            engine.close()
+            env.close()
 
-    def _simulate(self, engine: Any, robot: Any, user: Any) -> None:
-        dt = engine.dt
-        wall0, sim0 = time.monotonic(), engine.time_s
+    def _simulate(self, env: Any) -> None:
+        dt = env.dt
+        wall0, sim0 = time.monotonic(), env.time_s
         self._wall_start = wall0
         motorised = False
-        user_t0: float | None = None
         while not self._stop.is_set():
             now = time.monotonic()
-            behind = math.floor(((now - wall0) - (engine.time_s - sim0)) / dt)
+            behind = math.floor(((now - wall0) - (env.time_s - sim0)) / dt)
             if behind <= 0:
-                time.sleep(min(dt, wall0 + (engine.time_s - sim0) + dt - now))
+                time.sleep(min(dt, wall0 + (env.time_s - sim0) + dt - now))
                 continue
             if behind > self.max_steps_per_tick:
                 # Cannot keep up: let simulated time slip rather than run a burst.
@@ -228,34 +225,28 @@ class SimIO:
                 with self._lock:
                     self._command = command
             if enabled != motorised:
-                robot.set_motorised(enabled)
+                env.set_drives(enabled)
                 motorised = enabled
-                if enabled and user_t0 is None:
-                    user_t0 = engine.time_s
-            robot.apply_command(command if enabled else Command(0.0, 0.0))
+            env.command(command if enabled else Command(0.0, 0.0))
             for _ in range(behind):
-                t = engine.time_s
-                if user_t0 is not None:
-                    truth = robot.ground_truth()
-                    hands = user.forces(t - user_t0, (truth.pose.x_m, truth.pose.y_m,
-                                                      truth.pose.yaw_rad), truth.v_mps)
-                    robot.apply_handle_forces(hands.left, hands.right)
-                engine.step(1)
                 self._sim_run_s += dt
-                self._publish(robot.poll(), robot)
+                self._publish(env.step(), env)
+            if env.fault is not None:
+                self._error = env.fault
+                return
 
-    def _publish(self, readings: Any, robot: Any) -> None:
+    def _publish(self, obs: Any, env: Any) -> None:
         stamp = time.monotonic()
-        if readings.wrenches is not None:
-            left, right = readings.wrenches
+        if obs.wrenches is not None:
+            left, right = obs.wrenches
             self._wrenches = (dataclasses.replace(left, stamp_s=stamp),
                               dataclasses.replace(right, stamp_s=stamp))
             self._frames[0] += 1
-        if readings.odometry is not None:
-            self._odom = dataclasses.replace(readings.odometry, stamp_s=stamp)
+        if obs.odometry is not None:
+            self._odom = dataclasses.replace(obs.odometry, stamp_s=stamp)
             self._frames[1] += 1
-            truth = robot.ground_truth()
+            truth = obs.truth
             self._truth = (stamp, truth.pose, truth.v_mps, truth.omega_radps)
-        if readings.scan is not None:
-            self._scan = dataclasses.replace(readings.scan, stamp_s=stamp)
+        if obs.scan is not None:
+            self._scan = dataclasses.replace(obs.scan, stamp_s=stamp)
             self._frames[2] += 1

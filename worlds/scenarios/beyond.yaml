@@ -39,10 +39,11 @@ scenarios:
     success: {states_include: [idle], max_speed_in_idle_mps: 0.1}
 
   - name: lab-run
-    description: "from the Experiments Space through the opening into the Test-Drive Space"
+    description: "from the Experiments Space through the opening into the Test-Drive Space, with the lab's static map fused into the local grid"
     map: lab
     start: [3.0, 2.5, 0.0]
     duration_s: 40.0
+    fuse_map: true
     user: {kind: walker, speed_mps: 0.5, waypoints: [[8.0, 2.5], [12.0, 2.5]]}
     goals:
       test_drive: {x_min: 10.0, y_min: 0.5, x_max: 16.0, y_max: 5.0}

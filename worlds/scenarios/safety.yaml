@@ -65,3 +65,14 @@ scenarios:
     lidar_faults:
       - {kind: nan, start_s: 4.0, end_s: 6.0}
     success: {min_distance_m: 3.5, max_distance_during_faults_m: 0.3}
+
+  - name: lidar-stale-1s
+    description: "the lidar driver goes quiet for 1 s (no scan at all) while the user walks across the open hall: the loop's stale-lidar gate stops forward motion, and the walk goes on after it"
+    map: open_hall
+    start: [-6.0, 0.0, 0.0]
+    duration_s: 14.0
+    user:
+      script: [{start_s: 0.0, end_s: 13.0, force_n: 14.0}]
+    lidar_faults:
+      - {kind: dropout, start_s: 4.0, end_s: 5.0}
+    success: {min_distance_m: 3.5, max_distance_during_faults_m: 0.3, gates_fired: [lidar_stale]}

@@ -19,7 +19,7 @@ import threading
 import time
 import tty
 
-from ._lifecycle import PtyEmulator
+from walker.hardware.emulators._lifecycle import PtyEmulator
 
 FRAME_HEADER = 0xAA
 SINC_TICK_S = 19.53125e-6  # one sinc-filter tap: sinc 512 gives the 100 Hz default

@@ -17,7 +17,7 @@ import threading
 import time
 import tty
 
-from ._lifecycle import PtyEmulator
+from walker.hardware.emulators._lifecycle import PtyEmulator
 
 _DATA_LEN = {14: 1, 16: 0, 17: 0, 20: 0, 35: 4, 36: 4, 37: 8, 78: 0, 90: 0}
 

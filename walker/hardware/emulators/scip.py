@@ -23,7 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ._lifecycle import ThreadedEmulator
+from walker.hardware.emulators._lifecycle import ThreadedEmulator
 
 AMIN, AMAX, AFRT, ARES = 0, 1080, 540, 1440
 DMIN_MM, DMAX_MM = 20, 60000

@@ -1,0 +1,265 @@
+"""The simulated-robot environment: world, rollator, user, sensors and their scheduler (SPEC 10-11).
+
+One `SimEnv` is what every simulated runner drives, so they all simulate the same robot:
+
+* `walker sim` and `walker run --clock sim` step it on a simulated clock (`SimClockIO`), as fast
+  as the machine goes;
+* `walker run` on the simulator paces it to the wall clock (`walker.runtime.sim_io.SimIO`);
+* a Gymnasium environment can step it directly: `reset(seed)`, then `step(command)`.
+
+Per physics step (240 Hz), in this order: the user (who sees the true state, as a person sees
+the world) sets the hand forces; the engine steps; every sensor whose period has elapsed fires
+(F/T and odometry 100 Hz, lidar 40 Hz, each on its own `RateTimer`); the safety observers run
+(contacts with walls at 100 Hz; ground-truth clearance and tilt at 20 Hz once the drives have
+been set, i.e. over the controlled part of a run, after the tare). The hand forces are
+therefore applied at the physics rate whatever the controller's rate; a grip offset is drawn
+each time the hands take hold (SPEC 2, thesis 5.1.2).
+
+Randomness comes from one seed, split into the sensors', the user's and the grip offsets'
+streams: the same seed gives the same run, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from walker.errors import ScenarioError
+from walker.maps import OccupancyMap, load_map
+from walker.messages import Command, LaserScan, Odometry, Wrench
+from walker.plan_cycle import resolve_map
+from walker.sim.engine import EngineConfig, RateTimer, SimEngine
+from walker.sim.metrics import CLEARANCE_SEARCH_M
+from walker.sim.rollator import GroundTruth, SimRollator
+from walker.sim.rollator_params import RollatorParams
+from walker.sim.scenario import Scenario
+from walker.sim.user import HandForces, make_user
+from walker.sim.world import FrictionPatch, SimWorld
+
+TARE_S = 0.3
+"""The user keeps their hands off this long after reset, for the tare (SPEC 2)."""
+CONTACT_HZ = 100.0
+CLEARANCE_HZ = 20.0
+TIP_OVER_RAD = 0.5
+"""A robot tilted further than this has tipped over: the environment reports a fault."""
+CLEARANCE_FIELDS = ("t", "clearance_m", "v_true")
+"""The ground-truth clearance series at CLEARANCE_HZ: time, body-to-wall distance (inf when no
+wall is within the search radius) and the true speed at that instant."""
+
+_NO_HANDS = HandForces((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0, False)
+
+
+def clearance_search_m(sc: Scenario) -> float:
+    """How far to look for walls: 1 m, or farther if the success criterion needs it checked."""
+    need = sc.success.min_clearance_m
+    return max(CLEARANCE_SEARCH_M, need) if need is not None else CLEARANCE_SEARCH_M
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What one physics step delivered: the sensor samples that fired (None: not this step).
+
+    Attributes:
+        t_s: simulated time after the step, s.
+        wrenches: (left, right) handle F/T frames, sensor frames.
+        odometry: wheel odometry.
+        scan: lidar scan (None also inside a lidar dropout).
+        truth: the true state, for evaluation only (a controller must not read it).
+        fault: why the simulation cannot go on (e.g. tipped over), or None.
+    """
+
+    t_s: float
+    wrenches: tuple[Wrench, Wrench] | None
+    odometry: Odometry | None
+    scan: LaserScan | None
+    truth: GroundTruth
+    fault: str | None
+
+
+class SimEnv:
+    """A scenario's world with the rollator and its user, stepped one physics step at a time.
+
+    Args:
+        scenario: map, start pose, floor, lidar faults and the user.
+        rollator: the robot's physical parameters (the i-Walk-like defaults if None).
+        engine: physics settings (240 Hz by default).
+        user_clock_at_enable: start the user's clock when the drives are first enabled
+            (`walker run` on the wall clock, whose tare takes as long as it takes) instead of at
+            reset (scenarios, whose times are simulated times).
+    """
+
+    def __init__(self, scenario: Scenario, *, rollator: RollatorParams | None = None,
+                 engine: EngineConfig | None = None,
+                 user_clock_at_enable: bool = False) -> None:
+        if scenario.user.grip_at_s < TARE_S and not user_clock_at_enable:
+            raise ScenarioError(
+                f"{scenario.name}: user.grip_at_s must be >= {TARE_S} s (the hands-off tare)"
+            )
+        self.scenario = scenario
+        self.rollator_params = rollator
+        self.engine_config = engine or EngineConfig()
+        self.user_clock_at_enable = user_clock_at_enable
+        self.occ_map: OccupancyMap = load_map(resolve_map(scenario.map))
+        self.clearance_search_m = clearance_search_m(scenario)
+        self.engine: SimEngine | None = None
+        self.robot: SimRollator | None = None
+
+    # ---- lifecycle ---------------------------------------------------------------------------
+    def reset(self, seed: int = 0) -> Observation:
+        """Build the world afresh (a new physics client) and return the first observation."""
+        self.close()
+        sc = self.scenario
+        root = np.random.default_rng(seed)
+        sensor_rng, user_rng, self._offset_rng = root.spawn(3)
+        engine = SimEngine(self.engine_config)
+        try:
+            world = SimWorld(
+                engine, self.occ_map, floor_friction=sc.floor_friction,
+                patches=[FrictionPatch(p.x_min, p.y_min, p.x_max, p.y_max, p.friction)
+                         for p in sc.patches],
+            )
+            robot = SimRollator(engine, world, sc.start_pose, params=self.rollator_params,
+                                rng=sensor_rng, motorised=False, lidar_faults=sc.lidar_faults)
+        except BaseException:
+            engine.close()
+            raise
+        self.engine, self.robot = engine, robot
+        self.user = make_user(sc.user, robot.params.handle_offset_m, user_rng)
+        self._user_t0: float | None = None if self.user_clock_at_enable else 0.0
+        self._enabled_once = False
+        self.hands = _NO_HANDS
+        self._hands_on = False
+        self._contact_timer = RateTimer(CONTACT_HZ, engine.time_s)
+        self._observing = False  # clearance and tilt from the first drive command on
+        self._clearance_timer = RateTimer(CLEARANCE_HZ, engine.time_s)
+        self.collisions = 0
+        self._in_contact = False
+        self.clearance: dict[str, list[float]] = {k: [] for k in CLEARANCE_FIELDS}
+        self.last_clearance = math.inf
+        self.fault: str | None = None
+        self.wrenches: tuple[Wrench, Wrench] | None = None
+        self.odometry: Odometry | None = None
+        self.scan: LaserScan | None = None
+        self.truth = robot.ground_truth()
+        return self._observe(robot.poll())
+
+    def close(self) -> None:
+        if self.engine is not None:
+            self.engine.close()
+        self.engine = self.robot = None
+
+    @property
+    def time_s(self) -> float:
+        return self._engine().time_s
+
+    @property
+    def dt(self) -> float:
+        return self._engine().dt
+
+    def _engine(self) -> SimEngine:
+        if self.engine is None:
+            raise ScenarioError(f"{self.scenario.name}: the environment is not reset")
+        return self.engine
+
+    # ---- drives ------------------------------------------------------------------------------
+    def set_drives(self, enabled: bool) -> None:
+        """Drives on (follow commands) or off (the rollator free-wheels, pushed by hand)."""
+        robot = self._robot()
+        robot.set_motorised(enabled)
+        if not self._observing:
+            self._observing = True
+            self._clearance_timer.reset(self.time_s)
+        if enabled and not self._enabled_once:
+            self._enabled_once = True
+            if self._user_t0 is None:
+                self._user_t0 = self.time_s
+
+    def command(self, command: Command) -> None:
+        """Hold this base velocity command from the next physics step on."""
+        self._robot().apply_command(command)
+
+    def _robot(self) -> SimRollator:
+        if self.robot is None:
+            raise ScenarioError(f"{self.scenario.name}: the environment is not reset")
+        return self.robot
+
+    # ---- stepping ----------------------------------------------------------------------------
+    def step(self, command: Command | None = None) -> Observation:
+        """One physics step (after holding `command`, if given); returns what it delivered."""
+        robot, engine = self._robot(), self._engine()
+        if command is not None:
+            robot.apply_command(command)
+        t = engine.time_s
+        if self._user_t0 is not None:
+            truth = robot.ground_truth()
+            hands = self.user.forces(t - self._user_t0,
+                                     (truth.pose.x_m, truth.pose.y_m, truth.pose.yaw_rad),
+                                     truth.v_mps)
+            if hands.hands_on != self._hands_on:
+                self._grip_offsets(hands.hands_on)
+                self._hands_on = hands.hands_on
+            robot.apply_handle_forces(hands.left, hands.right)
+            self.hands = hands
+        engine.step(1)
+        readings = robot.poll()
+        t = engine.time_s
+        if self._contact_timer.due(t):
+            contact = robot.in_collision()
+            if contact and not self._in_contact:
+                self.collisions += 1
+            self._in_contact = contact
+        if self._observing and self._clearance_timer.due(t):
+            self.truth = robot.ground_truth()
+            self.last_clearance = robot.min_clearance(self.clearance_search_m)
+            for k, v in zip(CLEARANCE_FIELDS, (t, self.last_clearance, self.truth.v_mps),
+                            strict=True):
+                self.clearance[k].append(v)
+            tilt = robot.tilt_rad()
+            if tilt > TIP_OVER_RAD and self.fault is None:
+                self.fault = (f"SimFault: the rollator tipped over at t={t:.2f} s (tilted "
+                              f"{tilt:.2f} rad): the push at the handles lifted its rear wheels")
+        return self._observe(readings)
+
+    def _observe(self, readings: Any) -> Observation:
+        if readings.wrenches is not None:
+            self.wrenches = readings.wrenches
+        if readings.odometry is not None:
+            self.odometry = readings.odometry
+        if readings.scan is not None:
+            self.scan = readings.scan
+        self.truth = self._robot().ground_truth() if readings.odometry is not None \
+            else self.truth
+        return Observation(self.time_s, readings.wrenches, readings.odometry, readings.scan,
+                           self.truth, self.fault)
+
+    def ground_truth(self) -> GroundTruth:
+        """The true state now (evaluation and display only)."""
+        return self._robot().ground_truth()
+
+    def clearance_arrays(self) -> dict[str, NDArray[np.float64]]:
+        """The clearance series as arrays named by CLEARANCE_FIELDS."""
+        return {k: np.asarray(v, dtype=np.float64) for k, v in self.clearance.items()}
+
+    def _grip_offsets(self, on: bool) -> None:
+        """Each grip shifts each sensor's bias by a new amount (SPEC 2, thesis 5.1.2)."""
+        s = self.scenario.user.grip_offset_n
+        robot = self._robot()
+        for side in ("left", "right"):
+            if on and s > 0:
+                off = self._offset_rng.normal(0.0, s, size=2)
+                robot.set_sensor_offset(side, (0.0, float(off[0]), float(off[1])))
+            else:
+                robot.set_sensor_offset(side)
+
+
+def occupied_points(occ_map: OccupancyMap) -> NDArray[np.float64]:
+    """Map-frame centres (n, 2) of a map's occupied cells, for static-map fusion (SPEC 7)."""
+    rows, cols = np.nonzero(occ_map.occupied)
+    x, y = occ_map.cell_to_world(rows, cols)
+    return np.stack([x, y], axis=1)
+
+

@@ -1,0 +1,34 @@
+"""The simulated lidar and the grid ray caster report through one beam model (SPEC 12.2).
+
+`walker.beam_model.reported_ranges` turns hit distances into REP 117 ranges for both; here a
+scene with all three outcomes (too close, return, no return) must classify every beam the same
+way in both and agree on the returns.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from walker.config import LidarConfig
+from walker.messages import Pose2D
+from walker.raycast import cast_scan
+from walker.sim.sensors import SensorConfig
+
+# range_min 2 m and range_max 4 m make a small room show every class: the wall ahead
+# (1.2..1.6 m from the lidar) is too close, the wall on the left (2.6..3 m) returns, and the
+# border (over 5.5 m) is no return.
+LIDAR = LidarConfig(range_min_m=2.0, range_max_m=4.0, noise_std_m=0.0)
+
+
+def test_too_close_return_and_no_return_match_cast_scan(sim, make_box_map):
+    occ = make_box_map([(1.6, -1.0, 2.0, 1.0), (-1.0, 2.6, 1.0, 3.0)])
+    with sim(occ, Pose2D(0.0, 0.0, 0.0), sensors=SensorConfig(lidar=LIDAR)) as robot:
+        scan = robot.read_scan()
+        reference = cast_scan(occ, robot.lidar_pose(), LIDAR)
+    for kind in (np.isneginf, np.isposinf, np.isnan):
+        np.testing.assert_array_equal(kind(scan.ranges), kind(reference.ranges))
+    assert not np.isnan(scan.ranges).any()
+    assert np.isneginf(scan.ranges).sum() > 100 and np.isposinf(scan.ranges).sum() > 100
+    hit = np.isfinite(reference.ranges)
+    assert hit.sum() > 50
+    assert np.max(np.abs(scan.ranges[hit] - reference.ranges[hit])) < 0.02
