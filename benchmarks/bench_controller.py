@@ -17,11 +17,11 @@ import time
 
 import numpy as np
 
-from walker.config import WalkerConfig
-from walker.controller import Controller
-from walker.maps import load_map, shipped_map
-from walker.messages import Odometry, Pose2D, Wrench
-from walker.raycast import cast_scan, lidar_pose_in_map
+from walker.core.config import WalkerConfig
+from walker.core.controller import Controller
+from walker.core.messages import Odometry, Pose2D, Wrench
+from walker.world.maps import load_map, shipped_map
+from walker.world.raycast import cast_scan, lidar_pose_in_map
 
 BUDGET_S = 0.010
 CASES = {

@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from walker.core.messages import LaserScan
 from walker.hardware.emulators.scip import (
     data_block,
     encode_ranges_mm,
@@ -41,7 +42,6 @@ from walker.hardware.hokuyo import (
     ranges_to_metres,
 )
 from walker.hardware.sensone import Gen0StreamParser, SensONEReader
-from walker.messages import LaserScan
 
 
 def percentiles_us(samples: list[float]) -> dict[str, float]:

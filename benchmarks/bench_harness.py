@@ -15,13 +15,13 @@ import time
 import numpy as np
 import pybullet as p
 
-from walker.maps import load_map
-from walker.plan_cycle import resolve_map
 from walker.sim.engine import EngineConfig, SimEngine
 from walker.sim.harness import SimRun
 from walker.sim.rollator import SimRollator
 from walker.sim.scenario import find_scenario
 from walker.sim.world import SimWorld
+from walker.world.maps import load_map
+from walker.world.plan_cycle import resolve_map
 
 
 def harness_time(name: str) -> tuple[float, float]:

@@ -22,15 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
-from walker.identification import (
+from walker.learn.identification import (
     ANGULAR_MOVEMENTS,
     LINEAR_MOVEMENTS,
     fit_first_order,
     identify,
     prepare_recording,
 )
-from walker.recordings import load_recordings, write_csv
-from walker.synthetic_recordings import synthesize_set
+from walker.learn.recordings import load_recordings, write_csv
+from walker.learn.synthetic_recordings import synthesize_set
 
 MOVEMENTS = LINEAR_MOVEMENTS + ANGULAR_MOVEMENTS + ("l_curve_left",)
 TARGET_S = 2.0

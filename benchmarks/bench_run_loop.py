@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from walker.controller import Controller
+from walker.core.controller import Controller
 from walker.hardware.emulators import roboclaw, scip, sensone
 from walker.runtime.emulation import ROOM_M, EmulatedRobot
 from walker.runtime.hardware_io import HardwareIO

@@ -20,12 +20,12 @@ import time
 
 import numpy as np
 
-from walker.maps import load_map, shipped_map
-from walker.messages import Command, Pose2D
+from walker.core.messages import Command, Pose2D
 from walker.sim.engine import EngineConfig, RateTimer, SimEngine
 from walker.sim.rollator import SimRollator
 from walker.sim.sensors import SensorConfig
 from walker.sim.world import SimWorld, WallShape
+from walker.world.maps import load_map, shipped_map
 
 START = Pose2D(-4.0, 0.0, 0.0)
 COMMAND = Command(0.5, 0.05)

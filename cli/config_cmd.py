@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 import yaml
 
-from walker.config import apply_params, config_to_dict, load_config
+from walker.core.config import apply_params, config_to_dict, load_config
 
 app = typer.Typer(help="Inspect the controller configuration.", no_args_is_help=True)
 

@@ -16,7 +16,7 @@ from typing import Annotated, Any
 import typer
 
 from walker.errors import RecordingError
-from walker.identification import (
+from walker.learn.identification import (
     EQUALIZE_MODES,
     MODEL_MOVEMENTS,
     IdentificationResult,
@@ -25,7 +25,7 @@ from walker.identification import (
     identify,
     write_params,
 )
-from walker.recordings import MOVEMENTS, SPEEDS, BagTopics, LoadResult, load_recordings
+from walker.learn.recordings import MOVEMENTS, SPEEDS, BagTopics, LoadResult, load_recordings
 
 _OPTIONS = IdentifyOptions()
 _TOPICS = BagTopics()
@@ -121,7 +121,7 @@ def identify_command(
         write_params(result, out)
     figures = []
     if plot is not None:
-        from walker.plotting_identify import plot_validation
+        from walker.viz.plotting_identify import plot_validation
 
         figures = plot_validation(result, plot)
     if as_json:

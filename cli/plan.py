@@ -11,10 +11,10 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from walker.config import load_config
+from walker.core.config import load_config
+from walker.core.messages import Pose2D
 from walker.errors import InputError
-from walker.messages import Pose2D
-from walker.plan_cycle import PlanReport, plan_on_map
+from walker.world.plan_cycle import PlanReport, plan_on_map
 
 
 def parse_pose(text: str) -> Pose2D:
@@ -108,12 +108,12 @@ def plan(
         if not math.isfinite(value):
             raise InputError(f"{name} must be finite, got {value}")
     if plot is not None:
-        from walker.plotting import check_plot_path
+        from walker.viz.plotting import check_plot_path
 
         check_plot_path(plot)
     report = plan_on_map(map_, parse_pose(pose), u_d, omega_d, load_config(config))
     if plot is not None:
-        from walker.plotting import plot_plan
+        from walker.viz.plotting import plot_plan
 
         plot_plan(report, plot)
     if as_json:

@@ -4,7 +4,7 @@
 devices (`walker.runtime.hardware_io`); `--emulate` starts the protocol emulators
 (`walker.hardware.emulators`) in this process and uses `worlds/robots/emulated.yaml`, so the
 whole chain can be tried without hardware. Without `--hardware` the same loop runs the
-PyBullet rollator in real time with a scripted user walking ahead (`walker.runtime.sim_io`;
+PyBullet rollator in real time with a scripted user walking ahead (`walker.sim.realtime_io`;
 PyBullet's GUI when a DISPLAY is set, unless `--headless`); `--scenario NAME` takes a
 scenario's map, start and user instead. `--clock sim` runs that loop on simulated time, as fast
 as the machine goes: exactly what `walker sim NAME` runs, so both send the same commands bit for
@@ -32,7 +32,7 @@ from typing import Annotated, Any
 
 import typer
 
-from walker.config import WalkerConfig, apply_params
+from walker.core.config import WalkerConfig, apply_params
 from walker.runtime.loop import ControlLoop, LoopResult, SafetyConfig
 
 
@@ -250,7 +250,7 @@ def run_command(
             map_name = sc.map
             title = f"walker run: simulator, {sc.name} on simulated time"
         else:
-            from walker.runtime.sim_io import SimIO
+            from walker.sim.realtime_io import SimIO
 
             gui = bool(os.environ.get("DISPLAY")) and not headless
             sc = None
@@ -291,11 +291,11 @@ def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | No
          as_json: bool, err: Any, make_loop: Any = None) -> LoopResult:
     """Run the loop (`make_loop(log, on_armed)` builds it; default: over `io`) with signals
     and the live view."""
-    from walker.controller import Controller
+    from walker.core.controller import Controller
 
     run_log = None
     if log_dir is not None:
-        from walker.runlog import RunLog
+        from walker.io.runlog import RunLog
 
         run_log = RunLog(log_dir, overwrite=overwrite)
     live: Any = None

@@ -21,7 +21,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 from typer.core import TyperGroup
 
-from walker.config import WalkerConfig, apply_params, load_config
+from walker.core.config import WalkerConfig, apply_params, load_config
 from walker.errors import InputError
 
 
@@ -206,7 +206,7 @@ def run(
     if seed < 0:
         raise InputError(f"--seed must be >= 0, got {seed}")
     if plot is not None:
-        from walker.plotting import check_plot_path
+        from walker.viz.plotting import check_plot_path
 
         check_plot_path(plot)
     if log is not None and log.exists():
@@ -230,7 +230,7 @@ def run(
             logger.close()
     d = result.to_json()
     if plot is not None:
-        from walker.plotting import plot_run
+        from walker.viz.plotting import plot_run
 
         plot_run(result, plot)
     if as_json:
@@ -267,7 +267,7 @@ def _run_live(sim, console: Console, logger):  # type: ignore[no-untyped-def]
 
 
 def _open_log(directory: Path):  # type: ignore[no-untyped-def]
-    from walker.runlog import RunLog
+    from walker.io.runlog import RunLog
 
     return RunLog(directory)
 

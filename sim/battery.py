@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from walker.config import WalkerConfig
+from walker.core.config import WalkerConfig
 from walker.sim.harness import SimRun
 from walker.sim.metrics import CLEARANCE_SEARCH_M
 from walker.sim.scenario import Scenario, UserSpec

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import math
 
+from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.errors import SimulationError
 from walker.hardware.interfaces import SensorCounters
-from walker.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.sim.env import SimEnv
 
 _ZERO = Command(0.0, 0.0)

@@ -4,7 +4,7 @@ One `SimEnv` is what every simulated runner drives, so they all simulate the sam
 
 * `walker sim` and `walker run --clock sim` step it on a simulated clock (`SimClockIO`), as fast
   as the machine goes;
-* `walker run` on the simulator paces it to the wall clock (`walker.runtime.sim_io.SimIO`);
+* `walker run` on the simulator paces it to the wall clock (`walker.sim.realtime_io.SimIO`);
 * a Gymnasium environment can step it directly: `reset(seed)`, then `step(command)`.
 
 Per physics step (240 Hz), in this order: the user (who sees the true state, as a person sees
@@ -28,10 +28,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from walker.core.messages import Command, LaserScan, Odometry, Wrench
 from walker.errors import ScenarioError
-from walker.maps import OccupancyMap, load_map
-from walker.messages import Command, LaserScan, Odometry, Wrench
-from walker.plan_cycle import resolve_map
 from walker.sim.engine import EngineConfig, RateTimer, SimEngine
 from walker.sim.metrics import CLEARANCE_SEARCH_M
 from walker.sim.rollator import GroundTruth, SimRollator
@@ -39,6 +37,8 @@ from walker.sim.rollator_params import RollatorParams
 from walker.sim.scenario import Scenario
 from walker.sim.user import HandForces, make_user
 from walker.sim.world import FrictionPatch, SimWorld
+from walker.world.maps import OccupancyMap, load_map
+from walker.world.plan_cycle import resolve_map
 
 TARE_S = 0.3
 """The user keeps their hands off this long after reset, for the tare (SPEC 2)."""

@@ -27,12 +27,13 @@ from typing import Any, get_args
 import numpy as np
 from numpy.typing import NDArray
 
-from walker.config import WalkerConfig
-from walker.controller import Controller
+from walker.core.config import WalkerConfig
+from walker.core.controller import Controller
+from walker.core.messages import Command, LaserScan, Odometry, Wrench
+from walker.core.record import STATES, ControllerRecord
+from walker.core.selection import branch_of
+from walker.core.shield import ShieldReason
 from walker.errors import WalkerError
-from walker.maps import OccupancyMap
-from walker.messages import Command, LaserScan, Odometry, Wrench
-from walker.record import STATES, ControllerRecord
 from walker.runtime.loop import (
     ControlLoop,
     CycleStatus,
@@ -41,8 +42,6 @@ from walker.runtime.loop import (
     SafetyConfig,
     SafetyCounters,
 )
-from walker.selection import branch_of
-from walker.shield import ShieldReason
 from walker.sim.clock_io import SimClockIO
 from walker.sim.engine import EngineConfig
 from walker.sim.env import (
@@ -56,6 +55,7 @@ from walker.sim.rollator import GroundTruth
 from walker.sim.rollator_params import RollatorParams
 from walker.sim.scenario import Scenario
 from walker.sim.user import HandForces
+from walker.world.maps import OccupancyMap
 
 CONTROL_HZ = 100.0
 SNAPSHOT_S = 1.0
@@ -206,7 +206,7 @@ class SimRun:
             log: Any | None = None) -> RunResult:
         """Run to the scenario's duration; `on_tick` is called at every control cycle.
 
-        `log`: a `walker.runlog.RunLog` the loop writes, as `walker run --log` does.
+        `log`: a `walker.io.runlog.RunLog` the loop writes, as `walker run --log` does.
         """
         sc = self.scenario
         wall_start = time.perf_counter()
@@ -486,7 +486,7 @@ class _GuiDrawer:
     def draw(self, controller: Controller, record: ControllerRecord, truth: GroundTruth) -> None:
         import pybullet as p
 
-        from walker.bundle import path_length, path_points
+        from walker.core.bundle import path_length, path_points
 
         if record.stamp_s - self._last < 0.25:
             return

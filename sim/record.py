@@ -33,7 +33,7 @@ from typing import Literal
 import numpy as np
 
 from walker.errors import InputError
-from walker.recordings import MOVEMENTS, Recording, write_csv
+from walker.learn.recordings import MOVEMENTS, Recording, write_csv
 from walker.sim.battery import randomise_user
 from walker.sim.harness import RunResult, SimRun
 from walker.sim.rollator_params import RollatorParams, passive_dynamics
@@ -139,7 +139,7 @@ def record_demos(
                     path = write_csv(to_recording(result, movement, speed, out_dir / f"{name}.csv"),
                                      out_dir / f"{name}.csv")
                 else:
-                    from walker.runlog import RunLog
+                    from walker.io.runlog import RunLog
 
                     path = out_dir / name
                     run_log = RunLog(path)

@@ -5,7 +5,7 @@ the i-Walk's hardware:
 
 - Drive: the rear wheels are velocity-controlled (PyBullet VELOCITY_CONTROL, torque limit
   `motor_torque_limit_nm`). A command (u, omega) becomes wheel speeds
-  `w_{l,r} = (u -/+ omega T/2) / r` (`walker.kinematics.DiffDrive`; both scaled by one factor
+  `w_{l,r} = (u -/+ omega T/2) / r` (`walker.core.kinematics.DiffDrive`; both scaled by one factor
   when one exceeds `max_wheel_speed_radps`, keeping the curvature), which reach the motors
   through a first-order lag of time constant `velocity_loop_time_constant_s` standing for the
   drives' low-level velocity loop (thesis: too slow for abrupt motion). Casters are free.
@@ -40,9 +40,9 @@ import numpy as np
 import pybullet as p
 from numpy.typing import NDArray
 
+from walker.core.kinematics import DiffDrive
+from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.errors import InputError, SimulationError
-from walker.kinematics import DiffDrive
-from walker.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.sim.engine import RateTimer, SimEngine
 from walker.sim.rollator_params import RollatorParams
 from walker.sim.rollator_urdf import JOINT_NAMES, urdf_file
@@ -261,7 +261,7 @@ class SimRollator:
             command: forward speed u (m/s) and yaw rate omega (rad/s) of the robot frame.
                 Ignored by the drives while unmotorised (kept for when they switch on). Wheel
                 speeds beyond `max_wheel_speed_radps` scale both wheels down by one factor
-                (`walker.kinematics.saturate`), so the robot drives the commanded arc.
+                (`walker.core.kinematics.saturate`), so the robot drives the commanded arc.
 
         Raises:
             InputError: a non-finite command.

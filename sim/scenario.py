@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from walker.config import build_dataclass, read_yaml
+from walker.core.config import build_dataclass, read_yaml
+from walker.core.messages import Pose2D
 from walker.errors import ConfigError, ScenarioError
-from walker.messages import Pose2D
 
 STATE_NAMES = ("normal", "observing", "assistive", "idle")
 

@@ -1,7 +1,7 @@
 """Simulated sensors of the rollator: handle F/T, wheel odometry, planar lidar (SPEC 2, 10-11).
 
 Each sensor reads the PyBullet state of one robot and returns the message the real device would
-send (`walker.messages`), with its own noise drawn from a `numpy.random.Generator`; without a
+send (`walker.core.messages`), with its own noise drawn from a `numpy.random.Generator`; without a
 generator the readings are exact. Rates are the caller's business (`SensorConfig` holds the
 nominal ones and `walker.sim.engine.RateTimer` schedules them).
 
@@ -44,13 +44,13 @@ import numpy as np
 import pybullet as p
 from numpy.typing import NDArray
 
-from walker.beam_model import reported_ranges
-from walker.config import LidarConfig
+from walker.core.config import LidarConfig
+from walker.core.kinematics import DiffDrive
+from walker.core.messages import LaserScan, Odometry, Pose2D, Wrench
 from walker.errors import ConfigError
-from walker.kinematics import DiffDrive
-from walker.messages import LaserScan, Odometry, Pose2D, Wrench
 from walker.sim.scenario import LidarFault
 from walker.sim.world import RAY_MASK_WALLS
+from walker.world.beam_model import reported_ranges
 
 Vec3 = tuple[float, float, float]
 _OBJECT = operator.itemgetter(0)
@@ -354,7 +354,7 @@ class PlanarLidar:
 
     Beams start at the lidar link origin and follow its orientation (a pitching robot tilts the
     scan plane); they hit walls only (`RAY_MASK_WALLS`). The hit distances become ranges by the
-    beam model the grid ray caster uses (`walker.beam_model.reported_ranges`, REP 117): `inf`
+    beam model the grid ray caster uses (`walker.world.beam_model.reported_ranges`, REP 117): `inf`
     for no return within range_max, `-inf` for a hit closer than range_min (too close to
     measure); one noise draw per beam, returns clipped to [range_min, range_max]. NaN (an
     invalid reading) comes only from the faults.

@@ -2,7 +2,7 @@
 
 The map frame is PyBullet's world frame (x, y in metres, z up, floor at z = 0). Occupied cells
 become walls `wall_height_m` high; unknown and free cells are open floor, so a physics ray and
-`walker.raycast.cast_scan` see the same obstacles.
+`walker.world.raycast.cast_scan` see the same obstacles.
 
 Walls are built one of two ways (`wall_shape`):
 
@@ -15,7 +15,8 @@ Walls are built one of two ways (`wall_shape`):
 
 `benchmarks/bench_sim_engine.py` measures both with 1081 rays: the mesh costs about half as
 much per scan on the shipped maps (about 1.5 ms against 3.2 ms) and its ranges equal the exact
-grid traversal of `walker.raycast` to 1e-6 m where boxes are off by up to 5 mm (Bullet's convex
+grid traversal of `walker.world.raycast` to 1e-6 m where boxes are off by up to 5 mm
+(Bullet's convex
 ray cast stops within a tolerance of a box face), so it is the default.
 
 The floor is a plane with a per-world friction coefficient; `FrictionPatch` rectangles (e.g. 0.05
@@ -43,7 +44,7 @@ from walker.errors import ConfigError
 from walker.sim.engine import SimEngine
 
 if TYPE_CHECKING:
-    from walker.maps import OccupancyMap
+    from walker.world.maps import OccupancyMap
 
 WallShape = Literal["boxes", "mesh"]
 
@@ -160,7 +161,7 @@ class SimWorld:
 
     Args:
         engine: the engine whose PyBullet client receives the bodies.
-        occ_map: the occupancy map (`walker.maps.OccupancyMap`); its frame is the world frame.
+        occ_map: the occupancy map (`walker.world.maps.OccupancyMap`); its frame is the world frame.
         floor_friction: lateral friction of the floor (effective wheel-floor coefficient).
         patches: floor rectangles with their own friction.
         wall_height_m: height of the walls, m.

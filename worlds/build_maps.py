@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from walker.maps import OccupancyMap, load_map, save_map
-from walker.messages import Pose2D
+from walker.core.messages import Pose2D
+from walker.world.maps import OccupancyMap, load_map, save_map
 
 RESOLUTION_M = 0.05
 WALL_THICKNESS_M = 0.2

@@ -11,10 +11,10 @@ import pytest
 from typer.testing import CliRunner
 
 from walker.cli.app import app
-from walker.config import WalkerConfig, apply_params
-from walker.identification import ANGULAR_MOVEMENTS, LINEAR_MOVEMENTS
-from walker.recordings import write_csv
-from walker.synthetic_recordings import synthesize_set
+from walker.core.config import WalkerConfig, apply_params
+from walker.learn.identification import ANGULAR_MOVEMENTS, LINEAR_MOVEMENTS
+from walker.learn.recordings import write_csv
+from walker.learn.synthetic_recordings import synthesize_set
 
 runner = CliRunner()
 HEADER = "t,left_fz,right_fz,v,omega\n"

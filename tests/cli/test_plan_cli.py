@@ -76,7 +76,7 @@ def test_plan_table_and_plot(tmp_path):
 
 
 def test_plan_accepts_a_map_path(tmp_path):
-    from walker.maps import shipped_map
+    from walker.world.maps import shipped_map
 
     d = plan_json("--map", str(shipped_map("open_hall")), "--pose", "0,0,0")
     assert d["state"] == "normal"

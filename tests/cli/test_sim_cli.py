@@ -42,7 +42,7 @@ def test_json_is_one_object_and_exit_code_follows_success():
 
 
 def test_log_is_a_bag_identify_can_read(tmp_path):
-    from walker.recordings import load_recordings
+    from walker.learn.recordings import load_recordings
 
     log = tmp_path / "forward_medium_1"
     r = invoke("forward-medium", "--duration", "4", "--log", str(log), "--json")

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from walker.controller import Controller
+from walker.core.controller import Controller
 from walker.runtime.emulation import EmulatedRobot
 from walker.runtime.hardware_io import HardwareIO
 from walker.runtime.loop import ControlLoop, CycleStatus, LoopResult

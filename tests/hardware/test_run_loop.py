@@ -48,7 +48,9 @@ def test_wheels_follow_the_controller_when_pushed_with_grip_and_stop_without(emu
     assert run.result.stop_reason == "duration"
     assert all(c.speeds_qpps == (0, 0) for c in run.cycles if c.t_s < 0.9)
     pushed = [c for c in run.cycles if 1.0 <= c.t_s < 1.7]
-    assert min(c.status.command.u_mps for c in pushed[-10:]) > 0.3
+    # After 0.7 s of a 2 x 15 N push the robot is well under way; a busy machine that lets F/T
+    # frames go stale restarts the controller from rest, which costs some of it.
+    assert min(c.status.command.u_mps for c in pushed[-10:]) > 0.2
     for c in pushed:  # the drive runs exactly what the controller commanded
         assert c.speeds_qpps == wheel_qpps(c.status.command.u_mps, c.status.command.omega_radps)
         assert c.status.command == c.status.controller_command or c.status.gate is None

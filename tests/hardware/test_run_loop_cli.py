@@ -23,7 +23,7 @@ from loop_rig import GRIP_N, PUSH_N  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from walker.cli.app import app  # noqa: E402
-from walker.runlog import recover_run_log  # noqa: E402
+from walker.io.runlog import recover_run_log  # noqa: E402
 from walker.runtime.emulation import EmulatedRobot  # noqa: E402
 
 pytestmark = pytest.mark.timeout(60)

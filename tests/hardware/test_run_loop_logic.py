@@ -14,12 +14,12 @@ import threading
 import numpy as np
 import pytest
 
-from walker.config import LimitsConfig
-from walker.controller import Controller
+from walker.core.config import LimitsConfig
+from walker.core.controller import Controller
+from walker.core.limits import CommandLimiter
+from walker.core.messages import Command, LaserScan, Odometry, Wrench
 from walker.errors import ConfigError, HardwareError
 from walker.hardware.interfaces import SensorCounters
-from walker.limits import CommandLimiter
-from walker.messages import Command, LaserScan, Odometry, Wrench
 from walker.runtime.loop import (
     ControlLoop,
     LoopConfig,

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from walker.core.messages import Wrench
 from walker.errors import ConfigError
-from walker.messages import Wrench
 from walker.runtime import emulation
 from walker.runtime.hardware_io import axis_permutation, canonical_wrench
 from walker.runtime.profile import (
@@ -109,8 +109,8 @@ def test_runtime_imports_no_device_ui_or_physics_library():
     code = (
         "import sys\n"
         "import walker.runtime, walker.runtime.loop, walker.runtime.profile\n"
-        "import walker.runtime.robot_io, walker.runtime.hardware_io, walker.runtime.sim_io\n"
-        "import walker.runtime.emulation, walker.runlog\n"
+        "import walker.runtime.robot_io, walker.runtime.hardware_io\n"
+        "import walker.runtime.emulation, walker.io.runlog\n"
         "bad = ('serial', 'can', 'canopen', 'bota_driver', 'rclpy', 'pybullet', 'rich',\n"
         "       'typer', 'rosbags', 'tests', 'emulators')\n"
         "print(sorted(m for m in bad if m in sys.modules))\n"

@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from walker.core.messages import Command
 from walker.errors import ConfigError, InputError
 from walker.hardware.interfaces import EncoderReading
 from walker.hardware.odometry import (
@@ -18,7 +19,6 @@ from walker.hardware.odometry import (
     twist_to_wheels,
     wheels_to_twist,
 )
-from walker.messages import Command
 
 GEOM = WheelGeometry(wheel_radius_m=0.1, track_m=0.5)
 

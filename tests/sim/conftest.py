@@ -8,12 +8,12 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from walker.maps import OccupancyMap
-from walker.messages import Pose2D
+from walker.core.messages import Pose2D
 from walker.sim.engine import EngineConfig, SimEngine
 from walker.sim.rollator import ORIGIN_POSE, SimRollator
 from walker.sim.sensors import SensorConfig
 from walker.sim.world import FrictionPatch, SimWorld
+from walker.world.maps import OccupancyMap
 
 
 def box_map(walls=(), size_m: float = 12.0, res: float = 0.05,

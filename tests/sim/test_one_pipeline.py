@@ -69,8 +69,8 @@ def test_a_lidar_that_goes_quiet_fires_the_stale_lidar_gate_and_stops_forward_mo
 def test_a_scenario_with_fuse_map_fuses_the_static_map_into_the_local_grid():
     import dataclasses
 
-    from walker.config import WalkerConfig
-    from walker.controller import Controller
+    from walker.core.config import WalkerConfig
+    from walker.core.controller import Controller
     from walker.sim.env import SimEnv
     from walker.sim.harness import build_sim_loop
 

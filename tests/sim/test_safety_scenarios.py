@@ -11,11 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from walker.config import LidarConfig
+from walker.core.config import LidarConfig
+from walker.core.messages import Pose2D
 from walker.errors import ScenarioError
-from walker.maps import load_map
-from walker.messages import Pose2D
-from walker.plan_cycle import resolve_map
 from walker.sim.harness import SimRun
 from walker.sim.scenario import (
     LidarFault,
@@ -24,6 +22,8 @@ from walker.sim.scenario import (
     load_scenario_file,
 )
 from walker.sim.sensors import SensorConfig
+from walker.world.maps import load_map
+from walker.world.plan_cycle import resolve_map
 
 SCENARIOS = builtin_scenarios()
 FORCES = (10, 25, 50, 100, 150)

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from walker.config import WalkerConfig
+from walker.core.config import WalkerConfig
 from walker.sim.harness import SIM_SAFETY, TRACE_FIELDS, SimRun
 from walker.sim.scenario import builtin_scenarios, find_scenario
 

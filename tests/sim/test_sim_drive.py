@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from walker.core.messages import Command, Pose2D
 from walker.errors import InputError
-from walker.messages import Command, Pose2D
 from walker.sim.engine import SimEngine
 from walker.sim.rollator import SimRollator
 from walker.sim.rollator_params import RollatorParams, passive_dynamics
@@ -93,7 +93,7 @@ def test_wheel_speed_command_saturates(sim):
 
 def test_saturated_turn_keeps_its_arc(sim):
     # r = 0.1, T = 0.5, limit 15 rad/s: u = 1.2, omega = 3 asks (4.5, 19.5) rad/s; both wheels
-    # are scaled by 15 / 19.5 (walker.kinematics), so u / omega stays 0.4 m (clipping the
+    # are scaled by 15 / 19.5 (walker.core.kinematics), so u / omega stays 0.4 m (clipping the
     # right wheel alone would give (4.5, 15), a wider arc).
     with sim() as robot:
         robot.apply_command(Command(1.2, 3.0))

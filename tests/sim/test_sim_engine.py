@@ -5,8 +5,8 @@ from __future__ import annotations
 import pybullet as p
 import pytest
 
+from walker.core.messages import Command, Pose2D
 from walker.errors import ConfigError, SimulationError
-from walker.messages import Command, Pose2D
 from walker.sim.engine import EngineConfig, RateTimer, SimEngine
 from walker.sim.rollator import SimRollator
 from walker.sim.world import SimWorld

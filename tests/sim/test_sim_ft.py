@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from walker.messages import Command
+from walker.core.messages import Command
 from walker.sim.sensors import SensorConfig
 
 G = 9.81

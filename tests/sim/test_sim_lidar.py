@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy.ndimage import distance_transform_edt
 
-from walker.config import GridConfig, LidarConfig
-from walker.maps import load_map, shipped_map, shipped_map_names
-from walker.messages import Pose2D
-from walker.raycast import cast_scan, lidar_pose_in_map
+from walker.core.config import GridConfig, LidarConfig
+from walker.core.messages import Pose2D
 from walker.sim.sensors import SensorConfig
+from walker.world.maps import load_map, shipped_map, shipped_map_names
+from walker.world.raycast import cast_scan, lidar_pose_in_map
 
 EXACT = SensorConfig(lidar=LidarConfig(noise_std_m=0.0))
 
@@ -52,7 +52,7 @@ def test_lidar_matches_cast_scan_with_rotated_map_and_open_sides(sim, make_box_m
                        origin=Pose2D(-3.5, -4.5, 0.3))
     occupied = occ.occupied.copy()
     occupied[:, -2:] = False
-    from walker.maps import OccupancyMap
+    from walker.world.maps import OccupancyMap
     occ = OccupancyMap(occupied, occ.unknown, occ.resolution_m, occ.origin)
     with sim(occ, Pose2D(-0.5, -0.5, 0.1), sensors=EXACT, wall_shape=wall_shape) as robot:
         scan = robot.read_scan()

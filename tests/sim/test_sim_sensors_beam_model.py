@@ -1,6 +1,6 @@
 """The simulated lidar and the grid ray caster report through one beam model (SPEC 12.2).
 
-`walker.beam_model.reported_ranges` turns hit distances into REP 117 ranges for both; here a
+`walker.world.beam_model.reported_ranges` turns hit distances into REP 117 ranges for both; here a
 scene with all three outcomes (too close, return, no return) must classify every beam the same
 way in both and agree on the returns.
 """
@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from walker.config import LidarConfig
-from walker.messages import Pose2D
-from walker.raycast import cast_scan
+from walker.core.config import LidarConfig
+from walker.core.messages import Pose2D
 from walker.sim.sensors import SensorConfig
+from walker.world.raycast import cast_scan
 
 # range_min 2 m and range_max 4 m make a small room show every class: the wall ahead
 # (1.2..1.6 m from the lidar) is too close, the wall on the left (2.6..3 m) returns, and the

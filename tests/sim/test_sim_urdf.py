@@ -8,7 +8,7 @@ import xml.etree.ElementTree as ET
 import pybullet as p
 import pytest
 
-from walker.config import GridConfig, WrenchConfig
+from walker.core.config import GridConfig, WrenchConfig
 from walker.errors import ConfigError
 from walker.sim import rollator_urdf
 from walker.sim.rollator_params import RollatorParams, link_inertias, passive_dynamics

@@ -6,8 +6,8 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from walker.core.messages import Command, Pose2D
 from walker.errors import ConfigError
-from walker.messages import Command, Pose2D
 from walker.sim.world import PATCH_RAISE_M, FrictionPatch, merge_rectangles
 
 FRONT_M = 0.72  # front edge of the frame box ahead of the axle (RollatorParams defaults)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from walker.config import WalkerConfig
-from walker.controller import Controller
-from walker.maps import OccupancyMap
-from walker.messages import Odometry, Pose2D, Wrench
-from walker.raycast import cast_scan, lidar_pose_in_map
+from walker.core.config import WalkerConfig
+from walker.core.controller import Controller
+from walker.core.messages import Odometry, Pose2D, Wrench
+from walker.world.maps import OccupancyMap
+from walker.world.raycast import cast_scan, lidar_pose_in_map
 
 GRIP_N = 4.0  # grip load on the sensor Y axis while the hand holds the handle
 

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from walker.admittance import Admittance, AdmittanceState, admittance_step
-from walker.config import AdmittanceConfig
+from walker.core.admittance import Admittance, AdmittanceState, admittance_step
+from walker.core.config import AdmittanceConfig
 from walker.errors import ConfigError, InputError
 
 M = 24.03  # kg (T-35)

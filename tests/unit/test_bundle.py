@@ -9,7 +9,7 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from walker.bundle import kappa_from_phi, make_bundle, path_length, path_points, phi_from_kappa
+from walker.core.bundle import kappa_from_phi, make_bundle, path_length, path_points, phi_from_kappa
 
 
 def test_t20_first_branch_by_hand():
@@ -82,6 +82,6 @@ def test_bundle_sampling_spacing():
 
 @given(st.floats(-1.5, 1.5), st.sampled_from([2.0, 4.0]))
 def test_scalar_curvature_matches_t20(phi, radius):
-    from walker.bundle import curvature
+    from walker.core.bundle import curvature
 
     assert curvature(phi, radius) == pytest.approx(float(kappa_from_phi(phi, radius)), rel=1e-12)

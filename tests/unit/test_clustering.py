@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from walker.clustering import cluster_span, find_clusters, group_free_paths
+from walker.core.clustering import cluster_span, find_clusters, group_free_paths
 
 
 def test_t22_span_by_hand():

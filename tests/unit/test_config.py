@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from walker.config import WalkerConfig, apply_params, config_from_dict, load_config
+from walker.core.config import WalkerConfig, apply_params, config_from_dict, load_config
 from walker.errors import ConfigError, WalkerError
 
 

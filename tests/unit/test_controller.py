@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from walker.config import WalkerConfig
-from walker.controller import Controller
+from walker.core.config import WalkerConfig
+from walker.core.controller import Controller
+from walker.core.messages import LaserScan, Odometry, Pose2D, Wrench
 from walker.errors import InputError
-from walker.messages import LaserScan, Odometry, Pose2D, Wrench
 
 
 def test_dt_must_be_positive():
@@ -108,6 +108,6 @@ def test_commands_stay_within_limits(pushes):
         adm = cfg.admittance
         assert -adm.v_max_backward_mps - 1e-12 <= rec.u_d <= adm.v_max_forward_mps + 1e-12
         if prev is not None and cmd.u_mps * prev.u_mps >= 0:
-            # Speeding up is limited; slowing down never is (SPEC 9, walker.limits).
+            # Speeding up is limited; slowing down never is (SPEC 9, walker.core.limits).
             assert abs(cmd.u_mps) - abs(prev.u_mps) <= cfg.limits.accel_max_mps2 * 0.01 + 1e-12
         prev = cmd

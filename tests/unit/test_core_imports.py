@@ -6,10 +6,11 @@ import subprocess
 import sys
 
 CORE = [
-    "walker", "walker.config", "walker.messages", "walker.wrench", "walker.admittance",
-    "walker.bundle", "walker.grid", "walker.clustering", "walker.selection",
-    "walker.shared_control", "walker.controller", "walker.maps", "walker.raycast",
-    "walker.plan_cycle", "walker.record",
+    "walker", "walker.core.config", "walker.core.messages", "walker.core.wrench",
+    "walker.core.admittance", "walker.core.bundle", "walker.core.grid", "walker.core.clustering",
+    "walker.core.selection", "walker.core.shared_control", "walker.core.controller",
+    "walker.core.shield", "walker.core.record", "walker.world.maps", "walker.world.raycast",
+    "walker.world.plan_cycle",
 ]
 FORBIDDEN = ["pybullet", "rich", "typer", "matplotlib", "click"]
 

@@ -12,9 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from walker.config import AdmittanceConfig, WalkerConfig, apply_params
+from walker.core.config import AdmittanceConfig, WalkerConfig, apply_params
 from walker.errors import ConfigError, IdentificationError, RecordingError
-from walker.identification import (
+from walker.learn.identification import (
     ANGULAR_MOVEMENTS,
     LINEAR_MOVEMENTS,
     IdentifyOptions,
@@ -26,8 +26,8 @@ from walker.identification import (
     simulate_first_order,
     write_params,
 )
-from walker.recordings import Recording
-from walker.synthetic_recordings import (
+from walker.learn.recordings import Recording
+from walker.learn.synthetic_recordings import (
     NO_NOISE,
     SensorNoise,
     first_order_hold_response,
@@ -330,8 +330,8 @@ def test_options_are_validated(kwargs, field):
 
 def test_core_modules_import_only_numpy_and_scipy():
     code = (
-        "import sys; import walker.identification, walker.recordings, "
-        "walker.synthetic_recordings, walker.plotting_identify; "
+        "import sys; import walker.learn.identification, walker.learn.recordings, "
+        "walker.learn.synthetic_recordings, walker.viz.plotting_identify; "
         "bad = [m for m in ('matplotlib', 'rosbags', 'rich', 'typer', 'pybullet') "
         "if m in sys.modules]; print(','.join(bad))"
     )

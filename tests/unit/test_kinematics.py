@@ -1,4 +1,4 @@
-"""Differential-drive kinematics and its one saturation rule (walker.kinematics), by hand."""
+"""Differential-drive kinematics and its one saturation rule (walker.core.kinematics), by hand."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from walker.core.kinematics import DiffDrive, saturate
 from walker.errors import ConfigError, InputError
-from walker.kinematics import DiffDrive, saturate
 
 AXLE = DiffDrive(wheel_radius_m=0.1, track_m=0.5)
 

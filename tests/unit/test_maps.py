@@ -1,4 +1,5 @@
-"""map_server map I/O (walker.maps): pixel semantics, frames, round trip, errors, shipped maps."""
+"""map_server map I/O (walker.world.maps): pixel semantics, frames, round trip, errors, shipped
+maps."""
 
 from __future__ import annotations
 
@@ -10,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from walker.core.messages import Pose2D
 from walker.errors import MapError
-from walker.maps import OccupancyMap, load_map, save_map, shipped_map, shipped_map_names
-from walker.messages import Pose2D
+from walker.world.maps import OccupancyMap, load_map, save_map, shipped_map, shipped_map_names
 from walker.worlds import build_maps
 
 SHIPPED = ["corridor_end", "corridor_obstacles", "crossroads", "doorway", "lab", "open_hall",

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from walker.maps import load_map, shipped_map
-from walker.messages import Pose2D
-from walker.selection import branch_of
+from walker.core.messages import Pose2D
+from walker.core.selection import branch_of
+from walker.world.maps import load_map, shipped_map
 
 
 def shipped(name):

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from walker.errors import WalkerError
-from walker.identification import identify
-from walker.synthetic_recordings import synthesize_set
+from walker.learn.identification import identify
+from walker.learn.synthetic_recordings import synthesize_set
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +20,7 @@ def result():
 
 def test_figure_shows_recorded_model_and_input(result):
     pytest.importorskip("matplotlib")
-    from walker.plotting_identify import validation_figure
+    from walker.viz.plotting_identify import validation_figure
 
     fig = validation_figure(result.validation[0])
     axes = fig.get_axes()
@@ -34,7 +34,7 @@ def test_figure_shows_recorded_model_and_input(result):
 
 def test_plot_validation_writes_unique_files(result, tmp_path):
     pytest.importorskip("matplotlib")
-    from walker.plotting_identify import plot_validation
+    from walker.viz.plotting_identify import plot_validation
 
     paths = plot_validation(result, tmp_path / "out")
     assert [p.name for p in paths] == ["forward_fast_1_validation.png",
@@ -43,7 +43,7 @@ def test_plot_validation_writes_unique_files(result, tmp_path):
 
 
 def test_missing_matplotlib_says_what_to_install(result, tmp_path, monkeypatch):
-    from walker.plotting_identify import plot_validation
+    from walker.viz.plotting_identify import plot_validation
 
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     monkeypatch.setitem(sys.modules, "matplotlib.figure", None)

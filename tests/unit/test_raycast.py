@@ -1,4 +1,4 @@
-"""Lidar ray casting on occupancy maps (walker.raycast), against hand-computed ranges."""
+"""Lidar ray casting on occupancy maps (walker.world.raycast), against hand-computed ranges."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from walker.beam_model import reported_ranges
-from walker.config import GridConfig, LidarConfig, ShieldConfig
-from walker.maps import OccupancyMap, load_map, shipped_map
-from walker.messages import Pose2D
-from walker.raycast import cast_rays, cast_scan, lidar_pose_in_map
-from walker.scan_validity import assess_scan
+from walker.core.config import GridConfig, LidarConfig, ShieldConfig
+from walker.core.messages import Pose2D
+from walker.core.scan_validity import assess_scan
+from walker.world.beam_model import reported_ranges
+from walker.world.maps import OccupancyMap, load_map, shipped_map
+from walker.world.raycast import cast_rays, cast_scan, lidar_pose_in_map
 
 RES = 0.05
 EXACT = LidarConfig(noise_std_m=0.0)
@@ -300,7 +300,7 @@ def test_readme_poses_straight_ahead(name: str, pose: tuple[float, float, float]
     assert scan.ranges[540] == pytest.approx(ahead, abs=1e-9)
 
 
-# --- the beam model shared with the simulated lidar (walker.beam_model) ----------------------
+# --- the beam model shared with the simulated lidar (walker.world.beam_model) ---------------
 
 
 def test_beam_model_by_hand() -> None:

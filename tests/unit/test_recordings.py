@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from walker.errors import ConfigError, RecordingError
-from walker.identification import identify
-from walker.recordings import (
+from walker.learn.identification import identify
+from walker.learn.recordings import (
     BagTopics,
     Recording,
     expand_paths,
@@ -20,7 +20,7 @@ from walker.recordings import (
     resolve_label,
     write_csv,
 )
-from walker.synthetic_recordings import synthesize_recording
+from walker.learn.synthetic_recordings import synthesize_recording
 
 HEADER = "t,left_fz,right_fz,v,omega"
 
@@ -225,7 +225,7 @@ from rosbags.rosbag2 import StoragePlugin  # noqa: E402
 from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from walker import ros_types  # noqa: E402
+from walker.io import ros_types  # noqa: E402
 
 EPOCH_NS = 1_700_000_000 * 10**9
 WRENCH, ODOM, JOINTS = ros_types.WRENCH_STAMPED, ros_types.ODOMETRY, ros_types.JOINT_STATE

@@ -1,4 +1,4 @@
-"""Run log (walker.runlog): a ROS 2 MCAP bag that AnyReader and `walker identify` read back."""
+"""Run log (walker.io.runlog): a ROS 2 MCAP bag that AnyReader and `walker identify` read back."""
 
 from __future__ import annotations
 
@@ -12,16 +12,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from walker.controller import Controller
+from walker.core.controller import Controller
+from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
+from walker.core.record import Cluster
 from walker.errors import WalkerError
-from walker.messages import Command, LaserScan, Odometry, Pose2D, Wrench
-from walker.record import Cluster
 
 pytest.importorskip("rosbags")
 from rosbags.highlevel import AnyReader, AnyReaderError  # noqa: E402
 
-from walker.recordings import load_recordings  # noqa: E402
-from walker.runlog import TOPICS, RunLog, cluster_json, recover_run_log  # noqa: E402
+from walker.io.runlog import TOPICS, RunLog, cluster_json, recover_run_log  # noqa: E402
+from walker.learn.recordings import load_recordings  # noqa: E402
 
 T0 = 1000.0  # s: a monotonic-clock-like origin
 N_STEPS = 60
@@ -219,8 +219,8 @@ def test_exception_inside_the_block_still_leaves_a_readable_log(tmp_path):
 
 KILLED_WRITER = """
 import os, signal, sys
-from walker.messages import Command
-from walker.runlog import RunLog
+from walker.core.messages import Command
+from walker.io.runlog import RunLog
 log = RunLog(sys.argv[1], flush_interval_s=0.1)
 for k in range(30):  # 0.29 s of bag time: flushes after 0.1 s and 0.2 s
     log.command(1.0 + 0.01 * k, Command(0.01 * k, 0.0))

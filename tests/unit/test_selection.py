@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from walker.config import VotingConfig
-from walker.record import Cluster
-from walker.selection import ClusterVoter, branch_of, classify, vote_value
+from walker.core.config import VotingConfig
+from walker.core.record import Cluster
+from walker.core.selection import ClusterVoter, branch_of, classify, vote_value
 
 PHI_MAX = 1.2
 A, B = 0.12, 0.96  # a = 0.1 phi_max, b = 0.8 phi_max

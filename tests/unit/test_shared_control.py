@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from walker.bundle import kappa_from_phi
-from walker.config import DampingConfig, SharedControlConfig
-from walker.record import Cluster
-from walker.shared_control import (
+from walker.core.bundle import kappa_from_phi
+from walker.core.config import DampingConfig, SharedControlConfig
+from walker.core.record import Cluster
+from walker.core.shared_control import (
     alpha_from_span,
     angular_command,
     beta_from_span,

@@ -16,11 +16,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from walker.config import ShieldConfig, WalkerConfig
-from walker.grid import scan_endpoints_of
-from walker.messages import Command, LaserScan, Odometry, Pose2D
-from walker.scan_validity import BlindMonitor, assess_scan
-from walker.shield import Footprint, MotionShield, braking_scale, stopping_distance_m
+from walker.core.config import ShieldConfig, WalkerConfig
+from walker.core.grid import scan_endpoints_of
+from walker.core.messages import Command, LaserScan, Odometry, Pose2D
+from walker.core.scan_validity import BlindMonitor, assess_scan
+from walker.core.shield import Footprint, MotionShield, braking_scale, stopping_distance_m
 
 CFG = WalkerConfig()
 T = CFG.shield.latency_s + CFG.shield.drive_lag_s  # 0.15 s

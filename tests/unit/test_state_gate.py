@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from walker.config import DampingConfig, StatesConfig
-from walker.state_gate import DampingRamp, StateGate
+from walker.core.config import DampingConfig, StatesConfig
+from walker.core.state_gate import DampingRamp, StateGate
 
 DT = 0.025  # one scan period at 40 Hz
 

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from walker.config import WrenchConfig
+from walker.core.config import WrenchConfig
+from walker.core.messages import Wrench
+from walker.core.wrench import ChannelBias, HandleProcessor, WrenchProcessor, combine_handles
 from walker.errors import InputError
-from walker.messages import Wrench
-from walker.wrench import ChannelBias, HandleProcessor, WrenchProcessor, combine_handles
 
 D = 0.243  # handle offset d, m (SPEC 2)
 NOISE_N = 0.05  # rest noise of the synthetic sensor, N

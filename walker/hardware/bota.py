@@ -27,10 +27,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from walker.core.messages import Wrench
 from walker.errors import HardwareError
 from walker.hardware._deps import device_library
 from walker.hardware.interfaces import SensorCounters
-from walker.messages import Wrench
 
 _EXTRA = "hardware"
 

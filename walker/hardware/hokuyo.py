@@ -40,10 +40,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from walker.config import LidarConfig
+from walker.core.config import LidarConfig
+from walker.core.messages import LaserScan
 from walker.errors import ConfigError, HardwareError
 from walker.hardware.interfaces import SensorCounters
-from walker.messages import LaserScan
 
 DEFAULT_HOST = "192.168.0.10"
 DEFAULT_PORT = 10940

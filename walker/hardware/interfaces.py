@@ -25,7 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from walker.messages import LaserScan, Wrench
+from walker.core.messages import LaserScan, Wrench
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Wheel odometry from the rear-wheel encoders, and wheel rates for commands (SPEC 1, SPEC 11).
 
 The kinematics (twist <-> wheel rates, and the one saturation rule that keeps the curvature)
-are `walker.kinematics.DiffDrive`; `WheelGeometry` is that class under the name the drivers
+are `walker.core.kinematics.DiffDrive`; `WheelGeometry` is that class under the name the drivers
 use, and `wheels_to_twist`, `twist_to_wheels` and `command_to_wheels` call it.
 
 Encoders count in fixed-width registers (32-bit on the RoboClaw and in CiA 402 object 0x6064)
@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import math
 
+from walker.core.kinematics import DiffDrive
+from walker.core.messages import Command, Odometry
 from walker.errors import InputError
 from walker.hardware.interfaces import EncoderReading
-from walker.kinematics import DiffDrive
-from walker.messages import Command, Odometry
 
 WheelGeometry = DiffDrive
-"""The driven rear axle (wheel radius, track): `walker.kinematics.DiffDrive`."""
+"""The driven rear axle (wheel radius, track): `walker.core.kinematics.DiffDrive`."""
 
 
 def wheels_to_twist(left_radps: float, right_radps: float,

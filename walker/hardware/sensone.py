@@ -39,10 +39,10 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from walker.core.messages import Wrench
 from walker.errors import ConfigError, HardwareError
 from walker.hardware._deps import device_library
 from walker.hardware.interfaces import SensorCounters
-from walker.messages import Wrench
 
 FRAME_HEADER = 0xAA
 FRAME_LEN = 37

@@ -1,4 +1,7 @@
-"""Running the controller in real time on a robot or on the simulator (SPEC 1, 9, 11).
+"""Running the controller in real time on a robot or on the simulator (SPEC 1, 9, 11, 14).
+
+The simulator's robot IOs (`walker.sim.clock_io`, `walker.sim.realtime_io`) live with the
+simulator: the runtime never imports it.
 
 Modules:
     robot_io: the `RobotIO` protocol the loop drives (hardware and simulator alike).
@@ -7,7 +10,6 @@ Modules:
     profile: robot profiles (`worlds/robots/*.yaml`): devices, axis mapping, geometry, limits,
         safety thresholds; strict loading with `${ENV_VAR}` substitution.
     hardware_io: `HardwareIO`, the device drivers of `walker.hardware` behind a profile.
-    sim_io: `SimIO`, the PyBullet rollator in real time with a scripted user.
     emulation: `EmulatedRobot`, the protocol emulators of `walker.hardware.emulators` behind
         `emulated.yaml`, for `walker run --emulate`.
 

@@ -11,7 +11,7 @@ the raw drivers:
   So two sensors mounted differently feed one controller configuration, and the run log's
   `wrench.force.z` is the push, as `walker identify` reads it (CONTRACTS.md).
 - Odometry from the encoders (`walker.hardware.odometry.WheelOdometry`) and wheel speeds from
-  commands (`walker.kinematics.DiffDrive.wheel_speeds`, scaled down to the wheel speed limit
+  commands (`walker.core.kinematics.DiffDrive.wheel_speeds`, scaled down to the wheel speed limit
   keeping the curvature).
 
 Device libraries are imported by the drivers when they open (`pip install 'walker[hardware]'`).
@@ -24,13 +24,13 @@ import threading
 import time
 from typing import Any
 
+from walker.core.kinematics import DiffDrive
+from walker.core.messages import WRENCH_AXES, Command, LaserScan, Odometry, Wrench
 from walker.errors import HardwareError
 from walker.hardware.interfaces import ForceTorqueSensor, Lidar, SensorCounters, WheelDrive
 from walker.hardware.odometry import WheelOdometry
-from walker.kinematics import DiffDrive
-from walker.messages import WRENCH_AXES, Command, LaserScan, Odometry, Wrench
+from walker.io.ros_types import WRENCH_STAMPED, python_class
 from walker.optional import optional_import
-from walker.ros_types import WRENCH_STAMPED, python_class
 from walker.runtime.profile import HandleSensor, RobotProfile
 
 _PUSH_SLOT, _GRIP_SLOT = WRENCH_AXES.index("fz"), WRENCH_AXES.index("fy")

@@ -65,12 +65,12 @@ from typing import Any, Literal
 
 import numpy as np
 
-from walker.config import LimitsConfig
-from walker.controller import Controller
+from walker.core.config import LimitsConfig
+from walker.core.controller import Controller
+from walker.core.messages import Command, Odometry, Wrench
+from walker.core.record import ControllerRecord
 from walker.errors import ConfigError, HardwareError, InputError
 from walker.hardware.interfaces import SensorCounters
-from walker.messages import Command, Odometry, Wrench
-from walker.record import ControllerRecord
 from walker.runtime.robot_io import RobotIO, SupportsGroundTruth
 
 StopReason = Literal["duration", "stopped", "fault"]
@@ -397,7 +397,7 @@ class ControlLoop:
         limits: the base's limits; they must be the controller's (`config.limits`), whose
             limiter is the one every command goes through.
         loop: timing.
-        log: a `walker.runlog.RunLog` (or anything with its methods) to write; the loop closes
+        log: a `walker.io.runlog.RunLog` (or anything with its methods) to write; the loop closes
             it at shutdown.
         on_armed: called once, right after the drives are enabled.
         on_cycle: called after every cycle with its `CycleStatus`, on the loop's thread (keep

@@ -16,7 +16,7 @@ A profile is a YAML file (the shipped ones are `worlds/robots/*.yaml`, documente
 - `safety`: the loop's thresholds (`walker.runtime.loop.SafetyConfig`: F/T 30 ms, lidar
   150 ms, device watchdog, sensor range beyond which an F/T frame is dropped, tare window).
 
-Loading is strict, as for the controller configuration (`walker.config.build_dataclass`):
+Loading is strict, as for the controller configuration (`walker.core.config.build_dataclass`):
 an unknown key is an error with a "did you mean ...?", a wrong type names the key path.
 
 Environment variables: in any string value, `${NAME}` is replaced by the variable's value and
@@ -40,9 +40,9 @@ from typing import Any, Literal
 
 import yaml
 
-from walker.config import LimitsConfig, WalkerConfig, build_dataclass, read_yaml
+from walker.core.config import LimitsConfig, WalkerConfig, build_dataclass, read_yaml
+from walker.core.messages import WRENCH_AXES
 from walker.errors import ConfigError
-from walker.messages import WRENCH_AXES
 from walker.runtime.loop import SafetyConfig
 
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")

@@ -3,7 +3,7 @@
 `RobotIO` is the one interface `walker.runtime.loop.ControlLoop` drives: the hardware
 implementation (`walker.runtime.hardware_io.HardwareIO`, the device drivers of
 `walker.hardware` behind a robot profile) and the simulated one
-(`walker.runtime.sim_io.SimIO`, the PyBullet layer in real time) both satisfy it, so the same
+(`walker.sim.realtime_io.SimIO`, the PyBullet layer in real time) both satisfy it, so the same
 loop, safety rules and run log serve both.
 
 Conventions:
@@ -23,8 +23,8 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
+from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.hardware.interfaces import SensorCounters
-from walker.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 
 
 @runtime_checkable

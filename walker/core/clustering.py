@@ -1,0 +1,62 @@
+"""Clusters of free paths per level (SPEC 6, thesis 4.2-4.3, T-22).
+
+Free paths whose indices differ by at most C_sep belong to one cluster, so a single blocked
+path (C_sep = 2) does not split an opening. A cluster spanning P_l..P_k has span
+W = 2 R sin((phi_k - phi_l)/2); clusters with W <= W_span are too narrow for the robot.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from walker.core.bundle import curvature
+from walker.core.record import Cluster
+
+
+def cluster_span(phi_low: float, phi_high: float, radius_m: float) -> float:
+    """Chord between two end points on the circle of radius R (T-22), m."""
+    return 2.0 * radius_m * math.sin((phi_high - phi_low) / 2.0)
+
+
+def group_free_paths(free: NDArray[np.bool_], c_sep: int) -> list[tuple[int, int]]:
+    """Index ranges (first, last) of free paths grouped by the C_sep rule, lowest angle first."""
+    idx = np.flatnonzero(free)
+    if idx.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) > c_sep)
+    starts = np.concatenate(([0], breaks + 1))
+    ends = np.concatenate((breaks, [idx.size - 1]))
+    return [(int(idx[s]), int(idx[e])) for s, e in zip(starts, ends, strict=False)]
+
+
+def find_clusters(
+    free: NDArray[np.bool_],
+    phis_rad: NDArray[np.float64],
+    radius_m: float,
+    c_sep: int,
+    w_span_m: float,
+) -> tuple[Cluster, ...]:
+    """Accepted clusters of one level (span above W_span), lowest angle first."""
+    clusters = []
+    for first, last in group_free_paths(free, c_sep):
+        phi_l, phi_k = float(phis_rad[first]), float(phis_rad[last])
+        span = cluster_span(phi_l, phi_k, radius_m)
+        if span <= w_span_m:
+            continue
+        phi_c = 0.5 * (phi_l + phi_k)
+        clusters.append(
+            Cluster(
+                level_radius_m=float(radius_m),
+                phi_rad=phi_c,
+                span_m=span,
+                kappa=curvature(phi_c, radius_m),
+                kappa_min=curvature(phi_l, radius_m),
+                kappa_max=curvature(phi_k, radius_m),
+                first_index=first,
+                last_index=last,
+            )
+        )
+    return tuple(clusters)

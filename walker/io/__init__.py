@@ -1,0 +1,2 @@
+"""Run logs (ROS 2 bags in MCAP storage, `walker run --log` and `walker sim --log`) and the ROS
+message type names they and the recordings share."""

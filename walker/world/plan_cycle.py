@@ -1,0 +1,167 @@
+"""One planning cycle on a scan cast from a map: what `walker plan` shows (CONTRACTS.md).
+
+The robot is at rest before the cycle and has no votes yet; the command is the SPEC 9
+command for the given intention (u_d, omega_d), with the base's velocity limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from walker.core.config import WalkerConfig
+from walker.core.controller import Controller, Decision, PlanResult
+from walker.core.messages import Command, LaserScan, Odometry, Pose2D
+from walker.core.shared_control import AngularCommand, damping_for
+from walker.core.shield import ShieldResult
+from walker.errors import InputError
+from walker.world.maps import OccupancyMap, load_map, shipped_map
+from walker.world.raycast import cast_scan, lidar_pose_in_map
+
+
+@dataclass(frozen=True)
+class PlanReport:
+    """Result of `plan_on_map`: inputs, the scan, the plan and the command."""
+
+    map_path: Path | None
+    occ_map: OccupancyMap
+    pose: Pose2D
+    u_d: float
+    omega_d: float
+    phi_h: float
+    scan: LaserScan
+    plan: PlanResult
+    angular: AngularCommand
+    command: Command
+    damping_ns_per_m: float
+    decision: Decision
+
+    def to_json(self) -> dict[str, Any]:
+        """The CONTRACTS.md `walker plan --json` object (extra keys allowed)."""
+        sel = self.plan.selected
+        q = self.plan.quality
+        return {
+            "state": self.plan.state,
+            "levels": [
+                {
+                    "radius_m": lv.radius_m,
+                    "n_paths": lv.n_paths,
+                    "n_free": lv.n_free,
+                    "clusters": [
+                        {
+                            "phi_rad": c.phi_rad,
+                            "span_m": c.span_m,
+                            "kappa": c.kappa,
+                            "kappa_min": c.kappa_min,
+                            "kappa_max": c.kappa_max,
+                        }
+                        for c in lv.clusters
+                    ],
+                }
+                for lv in self.plan.levels
+            ],
+            "selected": None
+            if sel is None
+            else {
+                "level_radius_m": sel.level_radius_m,
+                "phi_rad": sel.phi_rad,
+                "span_m": sel.span_m,
+                "kappa": sel.kappa,
+            },
+            "command": {"u_cmd": self.command.u_mps, "omega_cmd": self.command.omega_radps},
+            "damping": {"linear_ns_per_m": self.damping_ns_per_m},
+            "intention": {"u_d": self.u_d, "omega_d": self.omega_d, "phi_h": self.phi_h},
+            "pose": {"x_m": self.pose.x_m, "y_m": self.pose.y_m, "yaw_rad": self.pose.yaw_rad},
+            "alpha": self.angular.alpha,
+            "beta": self.angular.beta,
+            "phi_shared": self.angular.phi_shared,
+            "mode": self.decision.mode,
+            "blind": self.plan.blind,
+            "scan": {
+                "valid_fraction": q.valid_fraction if q else 1.0,
+                "too_close_fraction": q.too_close_fraction if q else 0.0,
+            },
+            "requested": {"u_cmd": self.decision.requested.u_mps,
+                          "omega_cmd": self.decision.requested.omega_radps},
+            "shield": shield_json(self.decision.shield),
+        }
+
+
+def shield_json(r: ShieldResult) -> dict[str, Any]:
+    """What the shield did, as strict JSON (SPEC 12.1).
+
+    Distances beyond the shield's horizon have no number: `contact_distance_m` is then null
+    with `contact_in_horizon: false`, `clearance_m` null with `clearance_in_reach: false`, and
+    `speed_limit_mps` null with `limited: false`.
+    """
+    return {
+        "reason": r.reason,
+        "limited": math.isfinite(r.speed_limit_mps),
+        "scale": r.scale,
+        "speed_limit_mps": r.speed_limit_mps if math.isfinite(r.speed_limit_mps) else None,
+        "contact_in_horizon": math.isfinite(r.contact_distance_m),
+        "contact_distance_m": (r.contact_distance_m if math.isfinite(r.contact_distance_m)
+                               else None),
+        "clearance_in_reach": math.isfinite(r.clearance_m),
+        "clearance_m": r.clearance_m if math.isfinite(r.clearance_m) else None,
+    }
+
+
+def resolve_map(name_or_path: str | Path) -> Path:
+    """A map YAML path as given, or a map shipped in `worlds/` by name."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") and p.exists():
+        return p
+    if p.is_dir() or (p.suffix in (".yaml", ".yml") and not p.exists() and p.parent != Path(".")):
+        return p  # let load_map report the missing file with its path
+    return shipped_map(str(name_or_path))
+
+
+def check_pose_on_map(occ_map: OccupancyMap, pose: Pose2D, path: Path | None = None) -> None:
+    """Refuse a pose off the map or inside an obstacle (a typo, not a situation to plan in)."""
+    rows, cols = occ_map.world_to_cell(pose.x_m, pose.y_m)
+    where = f"{path}: " if path is not None else ""
+    if not bool(occ_map.in_bounds(rows, cols)):
+        o = occ_map.origin
+        raise InputError(
+            f"{where}pose ({pose.x_m:g}, {pose.y_m:g}) is off the map, which covers x "
+            f"{o.x_m:g}..{o.x_m + occ_map.width_m:g} m, y {o.y_m:g}..{o.y_m + occ_map.height_m:g} m"
+        )
+    if bool(occ_map.occupied[rows, cols]):
+        raise InputError(f"{where}pose ({pose.x_m:g}, {pose.y_m:g}) is inside an obstacle")
+
+
+def plan_on_map(
+    map_name_or_path: str | Path,
+    pose: Pose2D,
+    u_d: float = 0.0,
+    omega_d: float = 0.0,
+    config: WalkerConfig | None = None,
+) -> PlanReport:
+    """Cast a scan from the map at the pose and run one planning cycle on it."""
+    config = config or WalkerConfig()
+    path = resolve_map(map_name_or_path)
+    occ_map = load_map(path)
+    check_pose_on_map(occ_map, pose, path)
+    scan = cast_scan(occ_map, lidar_pose_in_map(pose, config.grid), config.lidar)
+    controller = Controller(config)
+    phi_h = config.k_max * omega_d
+    plan = controller.plan(scan, phi_h, now_s=0.0)
+    decision = controller.decide(plan, u_d, omega_d, Odometry(0.0), dt=None)
+    angular, command = decision.angular, decision.command
+    return PlanReport(
+        map_path=path,
+        occ_map=occ_map,
+        pose=pose,
+        u_d=u_d,
+        omega_d=omega_d,
+        phi_h=phi_h,
+        scan=scan,
+        plan=plan,
+        angular=angular,
+        command=command,
+        damping_ns_per_m=damping_for(plan.state, config.damping),
+        decision=decision,
+    )
