@@ -42,7 +42,8 @@ from walker.core.controller import Controller
 from walker.hardware.emulators import roboclaw, scip, sensone
 from walker.runtime.emulation import ROOM_M, EmulatedRobot
 from walker.runtime.hardware_io import HardwareIO
-from walker.runtime.loop import ControlLoop, CycleStatus, LoopConfig
+from walker.runtime.loop import ControlLoop, CycleStatus
+from walker.runtime.loop_config import LoopConfig
 from walker.runtime.profile import load_profile
 
 CMD_SET_SERIAL_TIMEOUT = 14

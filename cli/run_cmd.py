@@ -33,7 +33,8 @@ from typing import Annotated, Any
 import typer
 
 from walker.core.config import WalkerConfig, apply_params
-from walker.runtime.loop import ControlLoop, LoopResult, SafetyConfig
+from walker.runtime.loop import ControlLoop, LoopResult
+from walker.runtime.loop_config import SafetyConfig
 
 
 def _fmt_ms(stats: Any) -> str:

@@ -34,14 +34,8 @@ from walker.core.record import STATES, ControllerRecord
 from walker.core.selection import branch_of
 from walker.core.shield import ShieldReason
 from walker.errors import WalkerError
-from walker.runtime.loop import (
-    ControlLoop,
-    CycleStatus,
-    LoopConfig,
-    LoopResult,
-    SafetyConfig,
-    SafetyCounters,
-)
+from walker.runtime.loop import ControlLoop, CycleStatus, LoopResult, SafetyCounters
+from walker.runtime.loop_config import LoopConfig, SafetyConfig
 from walker.sim.clock_io import SimClockIO
 from walker.sim.engine import EngineConfig
 from walker.sim.env import (

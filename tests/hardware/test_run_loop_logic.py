@@ -20,11 +20,8 @@ from walker.core.limits import CommandLimiter
 from walker.core.messages import Command, LaserScan, Odometry, Wrench
 from walker.errors import ConfigError, HardwareError
 from walker.hardware.interfaces import SensorCounters
-from walker.runtime.loop import (
-    ControlLoop,
-    LoopConfig,
-    SafetyConfig,
-)
+from walker.runtime.loop import ControlLoop
+from walker.runtime.loop_config import LoopConfig, SafetyConfig
 
 pytestmark = pytest.mark.timeout(30)
 

@@ -7,6 +7,7 @@ Modules:
     robot_io: the `RobotIO` protocol the loop drives (hardware and simulator alike).
     loop: `ControlLoop`, the 100 Hz deadline loop with its start-up sequence and safety rules,
         and its `LoopResult` statistics.
+    loop_config: `SafetyConfig` (the rules' thresholds) and `LoopConfig` (timing).
     profile: robot profiles (`worlds/robots/*.yaml`): devices, axis mapping, geometry, limits,
         safety thresholds; strict loading with `${ENV_VAR}` substitution.
     hardware_io: `HardwareIO`, the device drivers of `walker.hardware` behind a profile.

@@ -43,7 +43,7 @@ import yaml
 from walker.core.config import LimitsConfig, WalkerConfig, build_dataclass, read_yaml
 from walker.core.messages import WRENCH_AXES
 from walker.errors import ConfigError
-from walker.runtime.loop import SafetyConfig
+from walker.runtime.loop_config import SafetyConfig
 
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")
 
