@@ -195,7 +195,7 @@ class SimEnv:
             robot.apply_command(command)
         t = engine.time_s
         if self._user_t0 is not None:
-            truth = robot.ground_truth()
+            truth = self.truth  # the state the previous step left, read once per step
             hands = self.user.forces(t - self._user_t0,
                                      (truth.pose.x_m, truth.pose.y_m, truth.pose.yaw_rad),
                                      truth.v_mps)
@@ -205,6 +205,7 @@ class SimEnv:
             robot.apply_handle_forces(hands.left, hands.right)
             self.hands = hands
         engine.step(1)
+        self.truth = robot.ground_truth()
         readings = robot.poll()
         t = engine.time_s
         if self._contact_timer.due(t):
@@ -213,7 +214,6 @@ class SimEnv:
                 self.collisions += 1
             self._in_contact = contact
         if self._observing and self._clearance_timer.due(t):
-            self.truth = robot.ground_truth()
             self.last_clearance = robot.min_clearance(self.clearance_search_m)
             for k, v in zip(CLEARANCE_FIELDS, (t, self.last_clearance, self.truth.v_mps),
                             strict=True):
@@ -231,14 +231,13 @@ class SimEnv:
             self.odometry = readings.odometry
         if readings.scan is not None:
             self.scan = readings.scan
-        self.truth = self._robot().ground_truth() if readings.odometry is not None \
-            else self.truth
         return Observation(self.time_s, readings.wrenches, readings.odometry, readings.scan,
                            self.truth, self.fault)
 
     def ground_truth(self) -> GroundTruth:
         """The true state now (evaluation and display only)."""
-        return self._robot().ground_truth()
+        self._robot()
+        return self.truth
 
     def clearance_arrays(self) -> dict[str, NDArray[np.float64]]:
         """The clearance series as arrays named by CLEARANCE_FIELDS."""

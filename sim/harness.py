@@ -306,7 +306,7 @@ class _Book:
         record = status.record
         if record is None:
             return
-        truth = env.ground_truth()
+        truth = env.truth
         pose = (truth.pose.x_m, truth.pose.y_m, truth.pose.yaw_rad)
         left, right = env.wrenches or (Wrench(0.0), Wrench(0.0))
         odom = env.odometry or Odometry(0.0)
