@@ -234,9 +234,11 @@ def test_timestamp_wrap_keeps_stamps_monotonic():
             seq = lidar.sequence
             stamps.append(scan.stamp_s)
         steps = np.diff(stamps)
-        # Monotonic across the wrap; a busy machine may delay the emulator past a period
-        # (counted as a drop), never backwards.
-        assert np.all(steps > 0.015) and np.all(steps < 0.2)
+        # Monotonic across the wrap (an unwrapped 24-bit clock would jump back 16777 s). A busy
+        # machine may delay one scan of the emulator's 25 ms schedule, which shortens the next
+        # step (it keeps its deadline); no step goes backwards or jumps.
+        assert np.all(steps > 0.0) and np.all(steps < 0.2)
+        assert 0.1 < stamps[-1] - stamps[0] < 1.0  # 7 periods of 25 ms, give or take a delay
         assert lidar.counters().bad_frames == 0
 
 

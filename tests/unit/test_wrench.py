@@ -285,6 +285,31 @@ def test_capture_window_reads_zero_then_the_new_bias() -> None:
     assert hp.update(reading(8.0, 2.0)).push_n == pytest.approx(5.0)
 
 
+def test_capture_window_closes_on_sensor_time_when_frames_are_missed() -> None:
+    # A late runner sees every third 100 Hz frame (stamps 30 ms apart). The grip starts at
+    # t = 1.00 s, the first gripped frame seen is 1.02 s, and a push of 4 N begins at 1.30 s.
+    # Counted in samples, the window would run to the 20th gripped frame seen (1.59 s) and take
+    # the push into the bias; in sensor time it closes on the first frame at or past
+    # 1.02 + 0.195 s, i.e. 1.23 s, after 8 gripped samples.
+    cfg = WrenchConfig()
+    hp = HandleProcessor(cfg, "left")
+    hp.tare([reading(1.0, 0.0)] * 50)
+
+    def frame(k: int) -> Wrench:  # k: 100 Hz frame index
+        t = k / 100.0
+        grip = 2.0 if t >= 1.0 else 0.0
+        push = 1.0 + (4.0 if t >= 1.3 else 0.0)
+        return dataclasses.replace(reading(push, grip), stamp_s=t)
+
+    outs = {k / 100.0: hp.update(frame(k)) for k in range(0, 200, 3)}
+    assert outs[1.02].hands_on and outs[1.02].capturing  # the first gripped frame seen
+    assert outs[1.2].capturing and not outs[1.23].capturing
+    assert hp.push_channel.bias == pytest.approx(1.0)  # the static level: no push in it
+    assert hp.grip_channel.bias == pytest.approx(2.0)
+    assert outs[1.32].push_n == pytest.approx(4.0)
+    assert outs[1.98].push_n == pytest.approx(4.0)
+
+
 def test_push_sign_flips_the_push() -> None:
     cfg = WrenchConfig(push_sign=-1.0)
     hp = HandleProcessor(cfg, "left")

@@ -44,6 +44,7 @@ class WrenchConfig:
     push_sign: float = 1.0
     handle_offset_m: float = 0.243
     window_samples: int = 20
+    sample_rate_hz: float = 100.0
     n_means: int = 4
     n_deviations: int = 80
     rest_mean_sigma: float = 6.0
@@ -70,6 +71,7 @@ class WrenchConfig:
             if not (isinstance(v, int) and v >= 2):
                 raise ConfigError(f"wrench.{name} must be an integer >= 2, got {v!r}")
         _positive("wrench", handle_offset_m=self.handle_offset_m,
+                  sample_rate_hz=self.sample_rate_hz,
                   rest_mean_sigma=self.rest_mean_sigma, rest_dev_sigma=self.rest_dev_sigma)
         _non_negative("wrench", rest_floor_n=self.rest_floor_n,
                       deadband_handle_n=self.deadband_handle_n,

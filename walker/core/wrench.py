@@ -43,6 +43,12 @@ Resolution (where SPEC 2 and thesis 5.1.2 leave room; these are the choices impl
    starts at the same instant: a push inside the capture window becomes part of the bias until
    release. This limitation comes from the thesis' method and is not an artefact of the
    implementation.
+3a. The capture window is `window_samples` samples *or* `window_samples / sample_rate_hz` of
+   sensor time (frame stamps, 0.2 s), whichever ends first. A runner that steps the processor
+   once per control cycle on the newest frame sees fewer samples when cycles are late (a busy
+   computer); counted in samples alone, the window would then stretch over a push that starts
+   0.3 s after the grip and take it into the bias, and the robot would roll back towards the
+   user after release. The bias is the mean of the samples the window really holds.
 4. A handle becomes ENGAGED when its grip channel departs from rest (SPEC 2 Resolution:
    hands-on comes from the grip axis), so a push on a handle nobody holds (a bump, a bag hung
    on it) never moves the robot. ENGAGED is the hands-on signal of the handle. It returns to
@@ -267,9 +273,15 @@ class ChannelBias:
             return self._static
         return float(self._raw[np.arange(c - n, c) % self._size].mean())
 
-    def fix_bias(self) -> float:
-        """Replace the bias by `recent_mean()` and keep it until `release_bias`; returns it, N."""
-        self._bias = self.recent_mean()
+    def fix_bias(self, n_samples: int | None = None) -> float:
+        """Replace the bias by the mean of the last `n_samples` raw samples (default and at
+        most `window_samples`) and keep it until `release_bias`; returns it, N."""
+        if n_samples is None or n_samples >= self._w:
+            self._bias = self.recent_mean()
+        else:
+            c = self._count
+            n = max(1, min(n_samples, c))
+            self._bias = float(self._raw[np.arange(c - n, c) % self._size].mean())
         self._fixed = True
         return self._bias
 
@@ -331,6 +343,10 @@ class HandleProcessor:
         self._grip = ChannelBias(self.config, f"{name} {self._grip_axis}")
         self._engaged = False
         self._capture_left = 0
+        self._capture_n = 0  # samples in the capture window so far
+        self._capture_until = math.inf  # frame stamp that closes the capture window, s
+        # Half a sample of slack, so a window of frames stamped on time closes on its last one.
+        self._capture_span_s = (self.config.window_samples - 0.5) / self.config.sample_rate_hz
 
     @property
     def push_channel(self) -> ChannelBias:
@@ -400,13 +416,19 @@ class HandleProcessor:
                 grip.release_bias()
             elif self._capture_left > 0:
                 self._capture_left -= 1
-                if self._capture_left == 0:
-                    push.fix_bias()
-                    grip.fix_bias()
+                self._capture_n += 1
+                if self._capture_left == 0 or wrench.stamp_s >= self._capture_until:
+                    # Resolution 3a: the window closes on samples or on sensor time, whichever
+                    # comes first, so a runner that misses frames still captures 0.2 s.
+                    self._capture_left = 0
+                    push.fix_bias(self._capture_n)
+                    grip.fix_bias(self._capture_n)
         elif not grip.at_rest:
             self._engaged = True
             # The departing sample is the first of the capture window (Resolution 3).
             self._capture_left = self.config.window_samples - 1
+            self._capture_n = 1
+            self._capture_until = wrench.stamp_s + self._capture_span_s
         if self._capture_left > 0:
             return HandleReading(0.0, 0.0, True, True)
         return HandleReading(
