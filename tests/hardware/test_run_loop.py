@@ -57,24 +57,30 @@ def test_wheels_follow_the_controller_when_pushed_with_grip_and_stop_without(emu
     assert all(c.speeds_qpps[0] > 0 for c in pushed[-20:])
     # Hands off: the admittance coasts until the grip detector has seen rest, then zero.
     stopped = run.first(lambda c: c.speeds_qpps == (0, 0), 1.7)
-    # The grip detector declares the hands off after n_deviations F/T frames at rest (0.8 s at
-    # 100 Hz); a busy machine delivers the emulator's frames late (and some go stale, which
-    # restarts the controller), so the bound allows for that.
-    assert stopped - 1.7 < 2.5
+    # The grip detector declares the hands off after n_deviations samples at rest: 0.8 s when
+    # every cycle sees a new 100 Hz frame (timed exactly on a simulated clock in
+    # test_run_loop_logic.py), longer in real time when a busy machine makes cycles late. The
+    # robot never rolls back towards the user meanwhile (the grip bias holds no push, SPEC 2),
+    # and once stopped it stays stopped.
+    assert all(c.status.command.u_mps >= 0.0 for c in run.after(1.7))
+    assert run.after(stopped)[0].status.gate in ("hands_off", "ft_stale")
     assert all(c.speeds_qpps == (0, 0) for c in run.after(stopped))
     assert run.result.safety.hands_off_stops >= 1
     assert run.result.shutdown == ("zero", "disable", "close")
     assert emu.drive.speeds == [0, 0] and emu.drive.timeout_s == pytest.approx(0.2)
 
 
-def test_stalled_ft_stream_zeroes_the_command_within_50ms(emu):
+def test_stalled_ft_stream_stops_the_wheels_while_it_is_stalled(emu):
+    # The exact reaction time (the 30 ms threshold, within a cycle) is checked on a simulated
+    # clock in test_run_loop_logic.py. Here, in real time on a machine of unknown load, the
+    # wheels must stop while the 0.3 s stall lasts, through the real drivers.
     script = [*walk_script(emu), (1.0, lambda: emu.left_ft.stall(0.3))]
     run = run_loop(emu, 1.6, script)
     stall = run.fired[1.0]
     before = [c for c in run.cycles if 0.8 <= c.t_s < stall]
     assert min(c.speeds_qpps[0] for c in before) > 0
     stopped = run.first(lambda c: c.speeds_qpps == (0, 0), stall)
-    assert stopped - stall < 0.030 + 0.060  # threshold + scheduling margin (see below)
+    assert stopped < stall + 0.3
     assert run.after(stopped)[0].status.gate == "ft_stale"
     assert run.result.safety.ft_stale_events >= 1 and run.result.safety.safety_stops >= 1
     assert max(c.speeds_qpps[0] for c in run.after(stall + 0.4)) > 0  # frames back: moving
@@ -86,11 +92,10 @@ def test_stalled_lidar_forbids_forward_motion(emu):
     stall = run.fired[1.0]
     assert min(c.status.command.u_mps for c in run.cycles if 0.8 <= c.t_s < stall) > 0.2
     blocked = run.first(lambda c: c.status.command.u_mps <= 0.0, stall)
-    # threshold + one scan period + scheduling margin (the exact thresholds are checked on a
-    # simulated clock in test_run_loop_logic.py; here a loaded CI machine must not flake)
-    assert blocked - stall < 0.150 + 0.025 + 0.100
-    # The stall lasts 0.45 s on the emulator's clock; the first scan after it may reach the loop
-    # up to a scheduling delay before `stall + 0.45`, so the window ends 0.1 s early.
+    # The exact threshold (150 ms plus a scan period) is checked on a simulated clock in
+    # test_run_loop_logic.py; in real time the block must come while the 0.45 s stall lasts.
+    # The first scan after it may reach the loop up to a scheduling delay before
+    # `stall + 0.45`, so the window checked ends 0.1 s early.
     window = [c for c in run.after(blocked) if c.t_s < stall + 0.45 - 0.1]
     assert window and all(c.status.command.u_mps <= 0.0 for c in window)
     assert all(c.status.gate == "lidar_stale" for c in window)

@@ -59,15 +59,21 @@ def to_map(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
                      y + s * points[:, 0] + c * points[:, 1]], axis=1)
 
 
-def draw_map(ax: Any, occ_map: Any) -> None:
-    """Occupied cells in black, unknown in grey, in map coordinates."""
-    img = np.full(occ_map.occupied.shape, 1.0)
+def draw_map(ax: Any, occ_map: Any, fused: bool = False) -> None:
+    """Occupied cells in black, unknown in grey, in map coordinates.
+
+    With `fused`, the occupied cells are drawn in blue and labelled: the controller gets them
+    as obstacles besides its scan (static-map fusion, SPEC 7).
+    """
+    img = np.full((*occ_map.occupied.shape, 3), 1.0)
     img[occ_map.unknown] = 0.8
-    img[occ_map.occupied] = 0.0
+    img[occ_map.occupied] = (0.1, 0.25, 0.8) if fused else (0.0, 0.0, 0.0)
     o = occ_map.origin
     extent = (o.x_m, o.x_m + occ_map.width_m, o.y_m, o.y_m + occ_map.height_m)
-    ax.imshow(img, origin="lower", cmap="gray", vmin=0, vmax=1, extent=extent,
-              interpolation="nearest")
+    ax.imshow(img, origin="lower", extent=extent, interpolation="nearest")
+    if fused:  # a legend entry for the cells (imshow has none)
+        ax.plot([], [], "s", color=(0.1, 0.25, 0.8), ms=2,
+                label="static map, fused into the local grid")
 
 
 def draw_cluster_paths(ax: Any, plan: Any, pose: Any) -> None:
@@ -156,7 +162,8 @@ def plot_run(result: Any, path: str | Path) -> Path:
     fig = plt.figure(figsize=(13, 8))
     grid = fig.add_gridspec(3, 2, width_ratios=(1.1, 1.0))
     ax_map = fig.add_subplot(grid[:, 0])
-    draw_map(ax_map, result.occ_map)
+    fused = bool(getattr(result.scenario, "fuse_map", False))
+    draw_map(ax_map, result.occ_map, fused=fused)
     states = tr["state"].astype(int)
     for i, name in enumerate(STATES):
         sel = states == i
@@ -173,10 +180,9 @@ def plot_run(result: Any, path: str | Path) -> Path:
     ax_map.set_xlim(tr["x"].min() - pad - 2, tr["x"].max() + pad + 2)
     ax_map.set_ylim(tr["y"].min() - pad - 2, tr["y"].max() + pad + 2)
     ax_map.set_aspect("equal")
-    fused = ("; the static map is fused into the local grid (SPEC 7)"
-             if getattr(result.scenario, "fuse_map", False) else "")
+    note = "; the static map (blue) is fused into the local grid (SPEC 7)" if fused else ""
     ax_map.set_title(f"{result.scenario.name} (seed {result.seed}): trajectory, clusters every "
-                     f"second and at state changes{fused}", fontsize=9, wrap=True)
+                     f"second and at state changes{note}", fontsize=9, wrap=True)
     ax_map.legend(loc="upper right", fontsize=7, markerscale=4)
     t = tr["t"]
     ax_f = fig.add_subplot(grid[0, 1])
