@@ -22,6 +22,9 @@ def record(
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("demos"),
     fmt: Annotated[str, typer.Option("--format", help="csv or mcap.")] = "csv",
     seed: Annotated[int, typer.Option(help="Seed of starts, users and sensor noise.")] = 1,
+    jobs: Annotated[int, typer.Option(
+        help="Parallel processes, at most one per CPU and per demonstration; the recordings "
+        "do not depend on it.")] = 1,
 ) -> None:
     """Push the unmotorised rollator through the basic movements and write recordings."""
     from walker.sim.record import TRAINING_MOVEMENTS, check_record_options, record_demos
@@ -33,5 +36,5 @@ def record(
                   TimeRemainingColumn(), console=console) as progress:
         task = progress.add_task("demos", total=len(chosen) * 3 * max(reps, 0))
         files = record_demos(out, chosen, reps, fmt, seed,  # type: ignore[arg-type]
-                             on_done=lambda _p: progress.advance(task))
+                             on_done=lambda _p: progress.advance(task), jobs=jobs)
     console.print(f"{len(files)} recordings written to {out}")

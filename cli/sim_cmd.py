@@ -277,7 +277,8 @@ def battery(
     scenarios: Annotated[list[str] | None, typer.Argument(
         help="Scenarios to run (default: every thesis scenario).")] = None,
     seeds: Annotated[int, typer.Option(help="Seeds per scenario (randomised users).")] = 5,
-    jobs: Annotated[int, typer.Option(help="Parallel processes.")] = 2,
+    jobs: Annotated[int, typer.Option(
+        help="Parallel processes, at most one per CPU and per run.")] = 2,
     params: Annotated[Path | None, typer.Option(help="Admittance params.yaml.")] = None,
     config: Annotated[Path | None, typer.Option("--config", "-c",
                                                 help="Controller configuration YAML.")] = None,

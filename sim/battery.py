@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +22,7 @@ import numpy as np
 from walker.core.config import WalkerConfig
 from walker.sim.harness import SimRun
 from walker.sim.metrics import CLEARANCE_SEARCH_M
+from walker.sim.parallel import run_tasks
 from walker.sim.scenario import Scenario, UserSpec
 
 
@@ -146,20 +146,13 @@ def run_battery(
     config: WalkerConfig | None = None,
     on_done: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[BatteryRow]:
-    """Run every scenario with seeds 0..seeds-1 in `jobs` processes; one row per scenario."""
+    """Run every scenario with seeds 0..seeds-1 in up to `jobs` processes (capped at the runs
+    and the CPUs, `sim.parallel`); one row per scenario."""
     config = config or WalkerConfig()
     tasks = [(sc, seed, config) for sc in scenarios for seed in range(seeds)]
     results: dict[str, list[dict[str, Any]]] = {sc.name: [] for sc in scenarios}
-    if jobs <= 1:
-        outputs = map(_run_one, tasks)
-        for out in outputs:
-            results[out["scenario"]].append(out)
-            if on_done:
-                on_done(out)
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for out in pool.map(_run_one, tasks):
-                results[out["scenario"]].append(out)
-                if on_done:
-                    on_done(out)
+    for out in run_tasks(_run_one, tasks, jobs):
+        results[out["scenario"]].append(out)
+        if on_done:
+            on_done(out)
     return [summarise(sc.name, results[sc.name]) for sc in scenarios]

@@ -36,6 +36,7 @@ from walker.errors import InputError
 from walker.learn.recordings import MOVEMENTS, Recording, write_csv
 from walker.sim.battery import randomise_user
 from walker.sim.harness import RunResult, SimRun
+from walker.sim.parallel import run_tasks, worker_count
 from walker.sim.rollator_params import RollatorParams, passive_dynamics
 from walker.sim.scenario import find_scenario
 
@@ -116,6 +117,27 @@ def check_record_options(out_dir: Path, movements: Sequence[str], reps: int, fmt
                          "choose a new one so old and new demonstrations do not mix")
 
 
+def _record_one(task: tuple[str, str, int, int, str, Path]) -> Path:
+    """One demonstration (a worker process's task): run it and write its file."""
+    movement, speed, rep, seed, fmt, out_dir = task
+    sc = demo_scenario(movement, speed, rep, seed)
+    run_seed = int(np.random.default_rng([seed, rep]).integers(1, 2**31))
+    name = f"{movement}_{speed}_{rep + 1}"
+    if fmt == "csv":
+        result = SimRun(sc, seed=run_seed, rollator=RECORD_ROLLATOR).run()
+        return write_csv(to_recording(result, movement, speed, out_dir / f"{name}.csv"),
+                         out_dir / f"{name}.csv")
+    from walker.io.runlog import RunLog
+
+    path = out_dir / name
+    run_log = RunLog(path)
+    try:
+        SimRun(sc, seed=run_seed, rollator=RECORD_ROLLATOR).run(log=run_log)
+    finally:
+        run_log.close()
+    return path
+
+
 def record_demos(
     out_dir: Path,
     movements: Sequence[str] = TRAINING_MOVEMENTS,
@@ -123,31 +145,18 @@ def record_demos(
     fmt: Literal["csv", "mcap"] = "csv",
     seed: int = 1,
     on_done: Callable[[Path], None] | None = None,
+    jobs: int = 1,
 ) -> list[Path]:
-    """Record movements x speeds x reps demonstrations into `out_dir`; returns the files."""
+    """Record movements x speeds x reps demonstrations into `out_dir`, in up to `jobs`
+    processes (each demonstration is the same whatever the number); returns the files."""
     check_record_options(out_dir, movements, reps, fmt)
+    tasks = [(movement, speed, rep, seed, fmt, out_dir)
+             for movement in movements for speed in SPEEDS for rep in range(reps)]
+    worker_count(jobs, len(tasks))  # refuse a bad --jobs before creating the folder
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for movement in movements:
-        for speed in SPEEDS:
-            for rep in range(reps):
-                sc = demo_scenario(movement, speed, rep, seed)
-                run_seed = int(np.random.default_rng([seed, rep]).integers(1, 2**31))
-                name = f"{movement}_{speed}_{rep + 1}"
-                if fmt == "csv":
-                    result = SimRun(sc, seed=run_seed, rollator=RECORD_ROLLATOR).run()
-                    path = write_csv(to_recording(result, movement, speed, out_dir / f"{name}.csv"),
-                                     out_dir / f"{name}.csv")
-                else:
-                    from walker.io.runlog import RunLog
-
-                    path = out_dir / name
-                    run_log = RunLog(path)
-                    try:
-                        SimRun(sc, seed=run_seed, rollator=RECORD_ROLLATOR).run(log=run_log)
-                    finally:
-                        run_log.close()
-                written.append(path)
-                if on_done is not None:
-                    on_done(path)
+    for path in run_tasks(_record_one, tasks, jobs):
+        written.append(path)
+        if on_done is not None:
+            on_done(path)
     return written

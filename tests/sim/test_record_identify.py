@@ -15,7 +15,8 @@ from walker.sim.record import sensed_dynamics
 def test_record_then_identify_recovers_the_passive_dynamics(tmp_path):
     runner = CliRunner()
     demos = tmp_path / "demos"
-    r = runner.invoke(app, ["sim", "record", "--reps", "1", "--out", str(demos)])
+    # Two processes (the recordings are the same whatever their number).
+    r = runner.invoke(app, ["sim", "record", "--reps", "1", "--out", str(demos), "--jobs", "2"])
     assert r.exit_code == 0, r.stderr
     files = sorted(p.name for p in demos.glob("*.csv"))
     assert len(files) == 18 and "turn360_left_fast_1.csv" in files
