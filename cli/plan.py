@@ -1,4 +1,9 @@
-"""`walker plan`: one planning cycle on a scan cast from a map (CONTRACTS.md)."""
+"""`walker plan`: one planning cycle on a scan cast from a map (CONTRACTS.md, SPEC 5 and 12).
+
+The pose is checked against the map before planning: off the map (named with the map's extent,
+in its own grid frame when the map_server origin has a yaw), or in unknown map space unless
+`--allow-unknown`, is refused as a typo or a wrong map rather than planned in.
+"""
 
 from __future__ import annotations
 
@@ -102,6 +107,9 @@ def plan(
                                                  "extra).")] = None,
     config: Annotated[Path | None, typer.Option("--config", "-c",
                                                    help="Configuration YAML.")] = None,
+    allow_unknown: Annotated[bool, typer.Option(
+        "--allow-unknown", help="Plan from a pose in unknown map space (cells the map never "
+        "observed, grey in a map_server image); refused by default.")] = False,
 ) -> None:
     """One controller planning cycle on a lidar scan cast from a map at a pose."""
     for name, value in (("--u-d", u_d), ("--omega-d", omega_d)):
@@ -111,7 +119,8 @@ def plan(
         from walker.viz.plotting import check_plot_path
 
         check_plot_path(plot)
-    report = plan_on_map(map_, parse_pose(pose), u_d, omega_d, load_config(config))
+    report = plan_on_map(map_, parse_pose(pose), u_d, omega_d, load_config(config),
+                         allow_unknown=allow_unknown)
     if plot is not None:
         from walker.viz.plotting import plot_plan
 

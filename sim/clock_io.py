@@ -17,14 +17,10 @@ controller fuses the static map (SPEC 7).
 
 from __future__ import annotations
 
-import math
-
 from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
-from walker.errors import SimulationError
 from walker.hardware.interfaces import SensorCounters
 from walker.sim.env import SimEnv
-
-_ZERO = Command(0.0, 0.0)
+from walker.sim.sim_drives import ZERO, FrameCounts, SimDrives
 
 
 class SimClockIO:
@@ -41,12 +37,8 @@ class SimClockIO:
         self.seed = seed
         self.fuse_map = fuse_map
         self._open = False
-        self._enabled = False
-        self._watchdog_s = 0.0
-        self._command = _ZERO
-        self._command_at = 0.0
-        self.watchdog_trips = 0
-        self._frames = [0, 0, 0]
+        self.drives = SimDrives()
+        self._frames = FrameCounts()
 
     # ---- the clock ---------------------------------------------------------------------------
     def clock(self) -> float:
@@ -65,16 +57,9 @@ class SimClockIO:
 
     def _physics_step(self) -> None:
         env = self.env
-        if (self._enabled and self._watchdog_s > 0
-                and env.time_s - self._command_at > self._watchdog_s + 1e-12):
-            if self._command.u_mps or self._command.omega_radps:
-                self.watchdog_trips += 1
-            self._command = _ZERO
-            env.command(_ZERO)
-        obs = env.step()
-        self._frames[0] += obs.wrenches is not None
-        self._frames[1] += obs.odometry is not None
-        self._frames[2] += obs.scan is not None
+        if self.drives.expired(env.time_s):
+            env.command(ZERO)
+        self._frames.count(env.step())
 
     # ---- RobotIO -----------------------------------------------------------------------------
     def open(self) -> None:
@@ -84,7 +69,7 @@ class SimClockIO:
 
     def close(self) -> None:
         self._open = False
-        self._enabled = False
+        self.drives.disable()
 
     def read_wrenches(self) -> tuple[Wrench | None, Wrench | None]:
         w = self.env.wrenches
@@ -104,33 +89,30 @@ class SimClockIO:
         return (self.env.time_s, t.pose, t.v_mps, t.omega_radps)
 
     def send_command(self, command: Command) -> None:
-        if not self._enabled:
-            raise SimulationError("simulated drives: command before enable()")
-        if not (math.isfinite(command.u_mps) and math.isfinite(command.omega_radps)):
-            raise SimulationError(f"simulated drives: non-finite command {command}")
-        self._command, self._command_at = command, self.env.time_s
+        self.drives.send(command, self.env.time_s)
         self.env.command(command)
 
     def enable(self) -> None:
-        self._command, self._command_at = _ZERO, self.env.time_s
-        self.env.command(_ZERO)
+        self.drives.enable(self.env.time_s)
+        self.env.command(ZERO)
         # An unmotorised scenario (demonstrations for identification) keeps its drives off:
         # the loop runs, the rollator is pushed by hand.
         self.env.set_drives(self.env.scenario.motorised)
-        self._enabled = True
 
     def disable(self) -> None:
-        self.env.command(_ZERO)
+        self.env.command(ZERO)
         self.env.set_drives(False)
-        self._enabled = False
+        self.drives.disable()
 
     def fault(self) -> str | None:
         return self.env.fault
 
     def set_watchdog(self, timeout_s: float) -> None:
-        self._watchdog_s = float(timeout_s)
+        self.drives.watchdog_s = float(timeout_s)
+
+    @property
+    def watchdog_trips(self) -> int:
+        return self.drives.watchdog_trips
 
     def counters(self) -> dict[str, SensorCounters]:
-        ft, _, scans = self._frames
-        return {"left_ft": SensorCounters(frames_ok=ft), "right_ft": SensorCounters(frames_ok=ft),
-                "lidar": SensorCounters(frames_ok=scans)}
+        return self._frames.counters()

@@ -80,6 +80,84 @@ class Observation:
     fault: str | None
 
 
+def footprint_points(params: RollatorParams, spacing_m: float,
+                     inset_m: float = 0.0) -> NDArray[np.float64]:
+    """Points (n, 2) over the frame's collision box in the robot frame, no further apart than
+    `spacing_m`, corners included; `inset_m` shrinks the box on every side."""
+    (cx, cy, _), (sx, sy, _) = params.frame_center_m, params.frame_size_m
+    sx, sy = sx - 2 * inset_m, sy - 2 * inset_m
+    fx = np.linspace(cx - sx / 2, cx + sx / 2, max(2, math.ceil(sx / spacing_m) + 1))
+    fy = np.linspace(cy - sy / 2, cy + sy / 2, max(2, math.ceil(sy / spacing_m) + 1))
+    px, py = np.meshgrid(fx, fy)
+    return np.stack([px.ravel(), py.ravel()], axis=1)
+
+
+def _in_map_frame(points: NDArray[np.float64], x: float, y: float,
+                  yaw: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1])
+
+
+def check_start(scenario: Scenario, occ_map: OccupancyMap, params: RollatorParams) -> None:
+    """Refuse a start whose footprint (the frame's collision box) leaves the map or overlaps an
+    occupied cell: such a run would report a collision, or a success off the map, that says
+    nothing about the controller.
+
+    Raises:
+        ScenarioError: naming the scenario, the start and the first offending point.
+    """
+    x, y, yaw = scenario.start
+    mx, my = _in_map_frame(footprint_points(params, occ_map.resolution_m / 2), x, y, yaw)
+    start = f"{scenario.name}: start [{x:g}, {y:g}, {yaw:g}]"
+    rows, cols = occ_map.world_to_cell(mx, my)
+    off = ~occ_map.in_bounds(rows, cols)
+    if off.any():
+        i = int(np.flatnonzero(off)[0])
+        raise ScenarioError(f"{start} puts the rollator's footprint off the map at "
+                            f"({mx[i]:.2f}, {my[i]:.2f}); the map covers "
+                            f"{occ_map.describe_extent()}")
+    hit = occ_map.occupied[rows, cols]
+    if hit.any():
+        i = int(np.flatnonzero(hit)[0])
+        raise ScenarioError(f"{start} puts the rollator's footprint inside an obstacle at "
+                            f"({mx[i]:.2f}, {my[i]:.2f}); move the start into free space")
+
+
+class WallPassage:
+    """Detects the robot inside or through a wall of the map, which contacts alone miss.
+
+    A push far beyond anything human (SPEC 10 bounds) moves the body further in one physics
+    step than a wall is thick, and the solver lets it pass: no contact is ever reported. The
+    footprint shrunk by `INSET_M` (so touching a wall is not counted) must not overlap an
+    occupied cell, and the frame centre's path since the last check must not cross one.
+    """
+
+    INSET_M = 0.05
+
+    def __init__(self, occ_map: OccupancyMap, params: RollatorParams,
+                 start: tuple[float, ...]) -> None:
+        self._map = occ_map
+        self._points = footprint_points(params, occ_map.resolution_m, self.INSET_M)
+        self._centre = (params.frame_center_m[0], params.frame_center_m[1])
+        self._last = self._centre_at(*start)
+
+    def _centre_at(self, x: float, y: float, yaw: float) -> tuple[float, float]:
+        c, s = math.cos(yaw), math.sin(yaw)
+        cx, cy = self._centre
+        return x + c * cx - s * cy, y + s * cx + c * cy
+
+    def check(self, x: float, y: float, yaw: float) -> bool:
+        """True when the robot at this pose is in a wall or went through one since the last
+        check."""
+        occ = self._map
+        (x0, y0), (x1, y1) = self._last, self._centre_at(x, y, yaw)
+        self._last = (x1, y1)
+        n = max(2, math.ceil(math.hypot(x1 - x0, y1 - y0) / (occ.resolution_m / 2)) + 1)
+        path = occ.is_occupied_at(np.linspace(x0, x1, n), np.linspace(y0, y1, n))
+        return bool(path.any() or occ.is_occupied_at(*_in_map_frame(self._points, x, y,
+                                                                      yaw)).any())
+
+
 class SimEnv:
     """A scenario's world with the rollator and its user, stepped one physics step at a time.
 
@@ -104,6 +182,7 @@ class SimEnv:
         self.engine_config = engine or EngineConfig()
         self.user_clock_at_enable = user_clock_at_enable
         self.occ_map: OccupancyMap = load_map(resolve_map(scenario.map))
+        check_start(scenario, self.occ_map, rollator or RollatorParams())
         self.clearance_search_m = clearance_search_m(scenario)
         self.engine: SimEngine | None = None
         self.robot: SimRollator | None = None
@@ -134,6 +213,7 @@ class SimEnv:
         self.hands = _NO_HANDS
         self._hands_on = False
         self._contact_timer = RateTimer(CONTACT_HZ, engine.time_s)
+        self._walls = WallPassage(self.occ_map, robot.params, sc.start)
         self._observing = False  # clearance and tilt from the first drive command on
         self._clearance_timer = RateTimer(CLEARANCE_HZ, engine.time_s)
         self.collisions = 0
@@ -209,7 +289,9 @@ class SimEnv:
         readings = robot.poll()
         t = engine.time_s
         if self._contact_timer.due(t):
-            contact = robot.in_collision()
+            pose = self.truth.pose
+            contact = (robot.in_collision()
+                       or self._walls.check(pose.x_m, pose.y_m, pose.yaw_rad))
             if contact and not self._in_contact:
                 self.collisions += 1
             self._in_contact = contact

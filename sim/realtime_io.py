@@ -31,6 +31,7 @@ from typing import Any
 from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.errors import SimulationError
 from walker.hardware.interfaces import SensorCounters
+from walker.sim.sim_drives import FrameCounts, SimDrives
 
 DEFAULT_MAP = "open_hall"
 DEFAULT_POSE = Pose2D(-6.0, 0.0, 0.0)
@@ -64,7 +65,6 @@ class SimIO:
         self.seed = seed
         self.max_steps_per_tick = max_steps_per_tick
         self.slip_s = 0.0
-        self.watchdog_trips = 0
         self._sim_run_s = 0.0
         self._wall_start: float | None = None
         self._lock = threading.Lock()
@@ -76,11 +76,8 @@ class SimIO:
         self._odom: Odometry | None = None
         self._scan: LaserScan | None = None
         self._truth: tuple[float, Pose2D, float, float] | None = None
-        self._command = Command(0.0, 0.0)
-        self._command_at = 0.0
-        self._enabled = False
-        self._watchdog_s = 0.0
-        self._frames = [0, 0, 0]  # F/T pairs, odometry, scans produced
+        self.drives = SimDrives()  # shared with the simulation thread, under `_lock`
+        self._frames = FrameCounts()
 
     # ---- lifecycle ---------------------------------------------------------------------------
     def open(self) -> None:
@@ -121,22 +118,16 @@ class SimIO:
     def send_command(self, command: Command) -> None:
         if self._error is not None:
             raise SimulationError(self._error)
-        if not self._enabled:
-            raise SimulationError("simulated drives: command before enable()")
         with self._lock:
-            self._command = command
-            self._command_at = time.monotonic()
+            self.drives.send(command, time.monotonic())
 
     def enable(self) -> None:
         with self._lock:
-            self._command = Command(0.0, 0.0)
-            self._command_at = time.monotonic()
-            self._enabled = True
+            self.drives.enable(time.monotonic())
 
     def disable(self) -> None:
         with self._lock:
-            self._command = Command(0.0, 0.0)
-            self._enabled = False
+            self.drives.disable()
 
     def fault(self) -> str | None:
         if self._error is not None:
@@ -146,7 +137,12 @@ class SimIO:
         return None
 
     def set_watchdog(self, timeout_s: float) -> None:
-        self._watchdog_s = float(timeout_s)
+        with self._lock:
+            self.drives.watchdog_s = float(timeout_s)
+
+    @property
+    def watchdog_trips(self) -> int:
+        return self.drives.watchdog_trips
 
     def real_time_factor(self) -> float:
         """Simulated time over wall time since the simulation started (1.0: real time)."""
@@ -156,9 +152,7 @@ class SimIO:
         return self._sim_run_s / wall if wall > 0 else 0.0
 
     def counters(self) -> dict[str, SensorCounters]:
-        ft, _, scans = self._frames
-        return {"left_ft": SensorCounters(frames_ok=ft), "right_ft": SensorCounters(frames_ok=ft),
-                "lidar": SensorCounters(frames_ok=scans)}
+        return self._frames.counters()
 
     # ---- the simulation thread ---------------------------------------------------------------
     def _build(self) -> Any:
@@ -217,17 +211,14 @@ class SimIO:
                 self.slip_s += slip
                 behind = self.max_steps_per_tick
             with self._lock:
-                enabled, command, command_at = self._enabled, self._command, self._command_at
-            if enabled and self._watchdog_s > 0 and now - command_at > self._watchdog_s:
-                if command.u_mps or command.omega_radps:
-                    self.watchdog_trips += 1
-                command = Command(0.0, 0.0)
-                with self._lock:
-                    self._command = command
-            if enabled != motorised:
-                env.set_drives(enabled)
-                motorised = enabled
-            env.command(command if enabled else Command(0.0, 0.0))
+                self.drives.expired(now)
+                enabled, command = self.drives.enabled, self.drives.current
+            # An unmotorised scenario keeps its drives off: the rollator is pushed by hand.
+            drives_on = enabled and (self.scenario is None or self.scenario.motorised)
+            if drives_on != motorised:
+                env.set_drives(drives_on)
+                motorised = drives_on
+            env.command(command)
             for _ in range(behind):
                 self._sim_run_s += dt
                 self._publish(env.step(), env)
@@ -237,16 +228,14 @@ class SimIO:
 
     def _publish(self, obs: Any, env: Any) -> None:
         stamp = time.monotonic()
+        self._frames.count(obs)
         if obs.wrenches is not None:
             left, right = obs.wrenches
             self._wrenches = (dataclasses.replace(left, stamp_s=stamp),
                               dataclasses.replace(right, stamp_s=stamp))
-            self._frames[0] += 1
         if obs.odometry is not None:
             self._odom = dataclasses.replace(obs.odometry, stamp_s=stamp)
-            self._frames[1] += 1
             truth = obs.truth
             self._truth = (stamp, truth.pose, truth.v_mps, truth.omega_radps)
         if obs.scan is not None:
             self._scan = dataclasses.replace(obs.scan, stamp_s=stamp)
-            self._frames[2] += 1

@@ -33,6 +33,23 @@ from walker.errors import ConfigError, ScenarioError
 STATE_NAMES = ("normal", "observing", "assistive", "idle")
 
 
+# Physical bounds of a scenario (a judgement, documented in SPEC 10): what a person pushing a
+# rollator and a floor can do, with room to spare. Beyond them a run says nothing about the
+# controller; at 1e6 N the rigid-body solver even lets the robot pass through walls.
+MAX_USER_FORCE_N = 300.0  # total push of both hands: a person leaning their weight in
+MAX_USER_TORQUE_NM = 75.0  # (F_R - F_L) * d with that force on one handle, d = 0.243 m
+MAX_GRIP_N = 200.0  # squeeze on one handle
+MAX_USER_SPEED_MPS = 2.0  # a brisk walk; rollator users walk 0.3-1.3 m/s
+MAX_FRICTION = 2.0  # rubber on a dry high-grip floor is about 1.0-1.2
+MAX_DURATION_S = 3600.0
+
+
+def _check_bound(where: str, name: str, value: float, bound: float) -> None:
+    if abs(value) > bound:
+        raise ConfigError(f"{where}{name} = {value:g} is beyond the physical bound {bound:g} "
+                          "(the physical bounds of SPEC 10)")
+
+
 @dataclass(frozen=True)
 class ForceSegment:
     """A constant total force and torque on [start_s, end_s] (s from the start of pushing)."""
@@ -51,6 +68,8 @@ class ForceSegment:
             raise ConfigError(
                 f"segment ramp_s must be >= 0 and fit twice in the segment, got {self.ramp_s}"
             )
+        _check_bound("segment ", "force_n", self.force_n, MAX_USER_FORCE_N)
+        _check_bound("segment ", "torque_nm", self.torque_nm, MAX_USER_TORQUE_NM)
 
 
 @dataclass(frozen=True)
@@ -95,6 +114,10 @@ class UserSpec:
                      "max_torque_nm", "waypoint_radius_m", "hold_s", "ramp_s"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"user.{name} must be >= 0, got {getattr(self, name)!r}")
+        _check_bound("user.", "max_force_n", self.max_force_n, MAX_USER_FORCE_N)
+        _check_bound("user.", "max_torque_nm", self.max_torque_nm, MAX_USER_TORQUE_NM)
+        _check_bound("user.", "grip_n", self.grip_n, MAX_GRIP_N)
+        _check_bound("user.", "speed_mps", self.speed_mps, MAX_USER_SPEED_MPS)
 
 
 @dataclass(frozen=True)
@@ -123,6 +146,13 @@ class Patch:
     x_max: float
     y_max: float
     friction: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not (self.x_max > self.x_min and self.y_max > self.y_min):
+            raise ConfigError(f"patch needs x_min < x_max and y_min < y_max, got {self}")
+        if not 0.0 <= self.friction <= MAX_FRICTION:
+            raise ConfigError(f"patch friction must be within 0..{MAX_FRICTION:g}, "
+                              f"got {self.friction:g}")
 
 
 LIDAR_FAULT_KINDS = ("nan", "blocked", "dropout")
@@ -253,8 +283,12 @@ class Scenario:
             raise ConfigError(f"start must be [x, y, yaw], got {list(self.start)!r}")
         if self.success.max_distance_during_faults_m is not None and not self.lidar_faults:
             raise ConfigError("success.max_distance_during_faults_m needs lidar_faults")
-        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ConfigError(f"duration_s must be > 0, got {self.duration_s!r}")
+        if not (math.isfinite(self.duration_s) and 0 < self.duration_s <= MAX_DURATION_S):
+            raise ConfigError(f"duration_s must be within 0..{MAX_DURATION_S:g} s, "
+                              f"got {self.duration_s!r}")
+        if not 0.0 < self.floor_friction <= MAX_FRICTION:
+            raise ConfigError(f"floor_friction must be within 0..{MAX_FRICTION:g}, "
+                              f"got {self.floor_friction!r}")
         if self.success.exit is not None and self.success.exit not in self.goals:
             raise ConfigError(
                 f"success.exit {self.success.exit!r} is not a goal "
@@ -544,8 +578,30 @@ def load_scenario_file(path: Path | Any) -> list[Scenario]:
     for i, entry in enumerate(entries):
         if not isinstance(entry, dict) or "name" not in entry:
             raise ScenarioError(f"{where}: scenario {i} needs a 'name'")
-        out.append(_scenario_from_dict(entry, f"{where}: {entry['name']}"))
+        sc = _scenario_from_dict(entry, f"{where}: {entry['name']}")
+        if isinstance(path, (str, Path)):
+            sc = dataclasses.replace(sc, map=_map_beside(sc.map, Path(path), f"{where}: {sc.name}"))
+        out.append(sc)
     return out
+
+
+def _map_beside(map_ref: str, scenario_file: Path, where: str) -> str:
+    """A `map:` that is a path (it ends in .yaml or names a folder) is relative to the scenario
+    file that names it, not to the working directory; a bare name is a shipped map."""
+    ref = Path(map_ref)
+    if ref.suffix not in (".yaml", ".yml") and len(ref.parts) == 1:
+        return map_ref
+    target = ref if ref.is_absolute() else scenario_file.parent / ref
+    if not target.is_file():
+        raise ScenarioError(f"{where}: map {map_ref!r} not found (looked for {target}, "
+                            "relative to the scenario file)")
+    return str(target)
+
+
+def _names_in_file(name: str) -> bool:
+    """`FILE.yaml:NAME` (and not a Windows drive letter or a plain name)."""
+    head, sep, tail = name.rpartition(":")
+    return bool(sep and tail and Path(head).suffix in (".yaml", ".yml"))
 
 
 def builtin_scenarios() -> dict[str, Scenario]:
@@ -562,14 +618,28 @@ def builtin_scenarios() -> dict[str, Scenario]:
 
 
 def find_scenario(name: str) -> Scenario:
-    """A shipped scenario by name or alias, or a scenario YAML file by path."""
-    path = Path(name)
+    """A shipped scenario by name or alias, a scenario YAML file by path, or one scenario of a
+    file that holds several, as `FILE.yaml:NAME`."""
+    file_part, _, wanted = name.rpartition(":") if _names_in_file(name) else (name, "", "")
+    path = Path(file_part)
     if path.suffix in (".yaml", ".yml"):
         if not path.exists():
             raise ScenarioError(f"{path}: scenario file not found")
         scenarios = load_scenario_file(path)
+        if wanted:
+            for sc in scenarios:
+                if wanted == sc.name or wanted in sc.aliases:
+                    return sc
+            names = [sc.name for sc in scenarios]
+            close = difflib.get_close_matches(wanted, names, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(f"{path}: no scenario {wanted!r}{hint} "
+                                f"(it holds {', '.join(names)})")
         if len(scenarios) != 1:
-            raise ScenarioError(f"{path}: holds {len(scenarios)} scenarios; name one of them")
+            shown = ", ".join(sc.name for sc in scenarios[:6])
+            more = ", ..." if len(scenarios) > 6 else ""
+            raise ScenarioError(f"{path}: holds {len(scenarios)} scenarios ({shown}{more}); "
+                                f"run one as {path}:NAME")
         return scenarios[0]
     registry = builtin_scenarios()
     if name in registry:

@@ -164,3 +164,67 @@ def test_plan_slows_along_the_arc_before_an_obstacle():
     assert 0.0 < cmd["u_cmd"] < req["u_cmd"]
     assert cmd["omega_cmd"] / cmd["u_cmd"] == pytest.approx(req["omega_cmd"] / req["u_cmd"])
     assert d["shield"]["clearance_m"] == pytest.approx(0.48, abs=0.01)
+
+
+def _rotated_map_yaml(tmp_path):
+    """A 6 m x 4 m map (0.1 m cells) with origin (1, 2) and yaw 90 deg: it covers x -3..1,
+    y 2..8 (corners (1, 2), (1, 8), (-3, 8), (-3, 2)). Its rows 30..39 (grid v 3..4, map x
+    -3..-2) are unknown."""
+    import math
+
+    import numpy as np
+
+    from walker.core.messages import Pose2D
+    from walker.world.maps import OccupancyMap, save_map
+
+    occupied = np.zeros((40, 60), dtype=bool)
+    unknown = np.zeros_like(occupied)
+    unknown[30:, :] = True
+    path = tmp_path / "rotated.yaml"
+    save_map(OccupancyMap(occupied=occupied, unknown=unknown, resolution_m=0.1,
+                          origin=Pose2D(1.0, 2.0, math.pi / 2)), path)
+    return path
+
+
+def test_plan_on_a_rotated_map_accepts_a_pose_inside_it(tmp_path):
+    # (-1, 5) is inside the rotated map (grid u 3, v 2) though outside x 1..7 of an unrotated one.
+    d = plan_json("--map", str(_rotated_map_yaml(tmp_path)), "--pose", "-1,5,0")
+    assert d["pose"] == {"x_m": -1.0, "y_m": 5.0, "yaw_rad": 0.0}
+
+
+def test_plan_off_a_rotated_map_names_its_real_extent(tmp_path):
+    path = _rotated_map_yaml(tmp_path)
+    result = runner.invoke(app, ["plan", "--map", str(path), "--pose", "4,3,0"])
+    assert result.exit_code == 2
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert lines == [f"error: {path}: pose (4, 3) is off the map, which covers u 0..6 m, v 0..4 m "
+                     "in its grid frame (origin (1, 2) rotated by 90 deg), map-frame corners "
+                     "(1, 2), (1, 8), (-3, 8), (-3, 2); the pose is at u 1, v -3 m in the grid "
+                     "frame"], result.stderr
+
+
+def test_plan_refuses_a_pose_in_unknown_space_unless_allowed(tmp_path):
+    path = _rotated_map_yaml(tmp_path)
+    # (-2.45, 5.05): grid u 3.05, v 3.45, cell row 34, column 30 (unknown).
+    result = runner.invoke(app, ["plan", "--map", str(path), "--pose", "-2.45,5.05,0"])
+    assert result.exit_code == 2
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert lines == [f"error: {path}: pose (-2.45, 5.05) is in unknown map space (cell row 34, "
+                     "column 30 was never observed); pass --allow-unknown to plan there "
+                     "anyway"], result.stderr
+    d = plan_json("--map", str(path), "--pose", "-2.45,5.05,0", "--allow-unknown")
+    assert d["pose"]["x_m"] == -2.45
+
+
+def test_plan_plot_on_a_rotated_map(tmp_path):
+    pytest.importorskip("matplotlib")
+    fig = tmp_path / "rotated.png"
+    result = runner.invoke(app, ["plan", "--map", str(_rotated_map_yaml(tmp_path)), "--pose",
+                                 "-1,5,0", "--plot", str(fig)])
+    assert result.exit_code == 0, result.output
+    assert fig.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_allow_unknown_has_help_text():
+    result = runner.invoke(app, ["plan", "--help"])
+    assert result.exit_code == 0 and "--allow-unknown" in result.stdout

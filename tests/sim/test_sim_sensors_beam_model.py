@@ -7,6 +7,8 @@ way in both and agree on the returns.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from walker.core.config import LidarConfig
@@ -32,3 +34,15 @@ def test_too_close_return_and_no_return_match_cast_scan(sim, make_box_map):
     hit = np.isfinite(reference.ranges)
     assert hit.sum() > 50
     assert np.max(np.abs(scan.ranges[hit] - reference.ranges[hit])) < 0.02
+
+
+def test_noise_never_turns_a_wall_within_range_into_no_return():
+    from walker.world.beam_model import reported_ranges
+
+    lidar = LidarConfig()
+    # A wall 1 cm inside range_max with 5 cm noise: about 40 % of the draws land beyond it.
+    distance = np.full(10_000, lidar.range_max_m - 0.01)
+    out = reported_ranges(distance, dataclasses.replace(lidar, noise_std_m=0.05),
+                          np.random.default_rng(0))
+    assert np.all(np.isfinite(out)) and np.all(out < lidar.range_max_m)
+    assert np.count_nonzero(out == np.nextafter(lidar.range_max_m, 0.0)) > 3000

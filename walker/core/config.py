@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -400,9 +401,11 @@ def _type_ok(value: Any, annotation: Any) -> tuple[bool, Any]:
     """Check (and gently coerce) a YAML value against a field annotation."""
     origin = typing.get_origin(annotation)
     if annotation is float:
+        # NaN and inf are refused: no setting of walker means "not a number" or "infinite",
+        # and one of them would only surface at run time, as a crash or a nonsense run.
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return False, value
-        return True, float(value)
+        return math.isfinite(value), float(value)
     if annotation is int:
         return (isinstance(value, int) and not isinstance(value, bool)), value
     if annotation is bool:
@@ -435,7 +438,9 @@ def _describe(annotation: Any) -> str:
     if typing.get_origin(annotation) is Literal:
         return "one of " + ", ".join(repr(a) for a in typing.get_args(annotation))
     if typing.get_origin(annotation) is tuple:
-        return "a list of numbers"
+        return "a list of finite numbers"
+    if annotation is float:
+        return "a finite number"
     return getattr(annotation, "__name__", str(annotation))
 
 
@@ -475,10 +480,33 @@ def build_dataclass(cls: type, data: Any, where: str) -> Any:
                 f"{_join(where, key)}: expected {_describe(annotation)}, got {value!r}"
             )
         kwargs[key] = coerced
+    missing = [f.name for f in fields.values() if f.init and f.name not in kwargs
+               and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise ConfigError(f"{where.rstrip(':')}: missing key {missing[0]!r}")
     try:
         return cls(**kwargs)
     except ConfigError as exc:
         raise ConfigError(f"{where.rstrip(':')}: {exc}") from None
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading `1e6` and `2.5E-3` as floats.
+
+    PyYAML follows YAML 1.1, where a float needs a dot (`1.0e6`), so `1e6` would be the string
+    "1e6" and a setting written that way refused. YAML 1.2, and every other parser a user
+    meets, read it as a number.
+    """
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                   |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                   |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                   |[-+]?\.(?:inf|Inf|INF)
+                   |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
 
 
 def read_yaml(path: Any, error: type[WalkerError] = ConfigError, what: str = "") -> Any:
@@ -498,7 +526,7 @@ def read_yaml(path: Any, error: type[WalkerError] = ConfigError, what: str = "")
     except UnicodeDecodeError:
         raise error(f"{p}:{label or ' file'} is not UTF-8 text") from None
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from walker.errors import InputError
 
@@ -50,6 +50,12 @@ class Wrench:
 
     def is_finite(self) -> bool:
         return all(math.isfinite(v) for v in (*self.force_n, *self.torque_nm))
+
+
+_FLOAT32_RATIO_TOL = 1e-6
+"""Relative slack on (angle_max - angle_min) / angle_increment when counting beams: the angle
+fields of `sensor_msgs/LaserScan` are float32 (about 6e-8 relative each) and producers such as
+pointcloud_to_laserscan divide them in float32."""
 
 
 @dataclass(frozen=True)
@@ -105,30 +111,78 @@ class LaserScan:
         angle_increment: float,
         range_min: float,
         range_max: float,
-        ranges: NDArray[np.float64],
-        intensities: NDArray[np.float64] | None = None,
+        ranges: ArrayLike,
+        intensities: ArrayLike | None = None,
     ) -> LaserScan:
-        """Build from all `sensor_msgs/LaserScan` fields, checking the beam count.
+        """Build from all `sensor_msgs/LaserScan` fields, checking the beam count (SPEC 12.2).
+
+        Beam i of the message points at `angle_min + i * angle_increment`; `angle_max` only
+        checks the count. Two counts are accepted: the inclusive one,
+        `round((angle_max - angle_min) / angle_increment) + 1` (drivers, walker's own scans),
+        and `ceil((angle_max - angle_min) / angle_increment)`, which `pointcloud_to_laserscan`
+        publishes (its last beam stops short of angle_max).
+
+        A reversed scan (`angle_increment < 0`, angle_min > angle_max) is turned into walker's
+        increasing-angle convention: the ranges and intensities are reversed and angle_min
+        becomes the last beam's angle, so the same physical scan gives the same `LaserScan`.
+
+        Ranges keep the REP 117 meanings; `-inf` (too close), NaN (invalid) and readings below
+        range_min stay as they are. A reading at or above range_max is "no return" (Stage reports
+        a beam that hits nothing as range_max, `laser_geometry` drops such readings, and
+        `walker.core.scan_validity` reads them so) and becomes `+inf`, so no consumer can take
+        the range_max sentinel for an obstacle.
+
+        Args:
+            stamp_s: time of the scan, s.
+            angle_min, angle_max, angle_increment: rad, lidar frame, counter-clockwise.
+            range_min, range_max: m.
+            ranges: m, shape (n,).
+            intensities: shape (n,) or None.
 
         Raises:
-            InputError: when len(ranges) differs from
-                round((angle_max - angle_min) / angle_increment) + 1.
+            InputError: a non-finite or zero increment, an increment whose sign disagrees with
+                angle_max - angle_min, or a beam count that is neither of the two above (the
+                message names both).
         """
-        if not (math.isfinite(angle_max) and math.isfinite(angle_increment)
-                and angle_increment > 0):
+        if not (math.isfinite(angle_min) and math.isfinite(angle_max)
+                and math.isfinite(angle_increment) and angle_increment != 0):
             raise InputError(
-                f"scan angle_max/angle_increment must be finite and > 0, got "
-                f"{angle_max}, {angle_increment}"
+                f"scan angle_min/angle_max must be finite and angle_increment finite and "
+                f"non-zero, got {angle_min}, {angle_max}, {angle_increment}"
             )
-        expected = int(round((angle_max - angle_min) / angle_increment)) + 1
-        n = int(np.asarray(ranges).size)
-        if n != expected:
+        span = angle_max - angle_min
+        if span != 0 and (span > 0) != (angle_increment > 0):
+            raise InputError(
+                f"scan angle_min {angle_min} .. angle_max {angle_max} runs against "
+                f"angle_increment {angle_increment}; a scan from angle_min to angle_max needs an "
+                f"increment of the sign of angle_max - angle_min"
+            )
+        r = np.array(ranges, dtype=np.float64)
+        inten = None if intensities is None else np.array(intensities, dtype=np.float64)
+        n = int(r.size)
+        ratio = span / angle_increment
+        inclusive = int(round(ratio)) + 1
+        # The message's angles are float32 and pointcloud_to_laserscan divides in float32, so a
+        # span of exactly k increments can come out a hair above k: allow that rounding.
+        ceil_count = int(math.ceil(ratio - _FLOAT32_RATIO_TOL * max(1.0, abs(ratio))))
+        if n not in (inclusive, ceil_count):
+            ceil_text = ("" if ceil_count == inclusive else
+                         f" or {ceil_count} (ceil((angle_max - angle_min) / angle_increment), "
+                         f"as pointcloud_to_laserscan counts)")
             raise InputError(
                 f"scan has {n} ranges but angle_min..angle_max at angle_increment gives "
-                f"{expected} beams"
+                f"{inclusive} beams (round((angle_max - angle_min) / angle_increment) + 1)"
+                f"{ceil_text}"
             )
-        return cls(stamp_s, angle_min, angle_increment, range_min, range_max,
-                   np.asarray(ranges, dtype=np.float64), intensities)
+        if angle_increment < 0:
+            # Walker's beams go counter-clockwise: start from the message's last beam.
+            angle_min = angle_min + angle_increment * (n - 1)
+            angle_increment = -angle_increment
+            r = r[::-1].copy()
+            if inten is not None:
+                inten = inten[::-1].copy()
+        r[r >= range_max] = np.inf
+        return cls(stamp_s, angle_min, angle_increment, range_min, range_max, r, inten)
 
     @property
     def n_beams(self) -> int:

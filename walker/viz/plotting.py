@@ -59,8 +59,19 @@ def to_map(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
                      y + s * points[:, 0] + c * points[:, 1]], axis=1)
 
 
+def map_image_transform(ax: Any, origin: Any) -> Any:
+    """Transform that puts a map image, drawn at its unrotated extent from the origin corner,
+    where the map is: rotated by the origin's yaw about that corner (map_server's
+    `origin: [x, y, yaw]`). Without a yaw it is the axes' data transform itself."""
+    if origin.yaw_rad == 0.0:
+        return ax.transData
+    from matplotlib.transforms import Affine2D
+
+    return Affine2D().rotate_around(origin.x_m, origin.y_m, origin.yaw_rad) + ax.transData
+
+
 def draw_map(ax: Any, occ_map: Any, fused: bool = False) -> None:
-    """Occupied cells in black, unknown in grey, in map coordinates.
+    """Occupied cells in black, unknown in grey, in map coordinates (rotated by the origin's yaw).
 
     With `fused`, the occupied cells are drawn in blue and labelled: the controller gets them
     as obstacles besides its scan (static-map fusion, SPEC 7).
@@ -70,7 +81,8 @@ def draw_map(ax: Any, occ_map: Any, fused: bool = False) -> None:
     img[occ_map.occupied] = (0.1, 0.25, 0.8) if fused else (0.0, 0.0, 0.0)
     o = occ_map.origin
     extent = (o.x_m, o.x_m + occ_map.width_m, o.y_m, o.y_m + occ_map.height_m)
-    ax.imshow(img, origin="lower", extent=extent, interpolation="nearest")
+    ax.imshow(img, origin="lower", extent=extent, interpolation="nearest",
+              transform=map_image_transform(ax, o))
     if fused:  # a legend entry for the cells (imshow has none)
         ax.plot([], [], "s", color=(0.1, 0.25, 0.8), ms=2,
                 label="static map, fused into the local grid")
@@ -106,6 +118,22 @@ def draw_robot(ax: Any, pose: Any, length: float = 0.5) -> None:
 def plot_plan(report: PlanReport, path: str | Path) -> Path:
     """Write the planning figure of a `walker plan` report to `path` (PNG, PDF, SVG)."""
     plt = pyplot()
+    fig = plan_figure(report)
+    out = Path(path)
+    try:
+        fig.savefig(out, dpi=120)
+    finally:
+        plt.close(fig)
+    return out
+
+
+def plan_figure(report: PlanReport) -> Any:
+    """The planning figure of a `walker plan` report, as an open matplotlib Figure.
+
+    The map is drawn where it lies in the map frame, rotated by its origin's yaw
+    (`draw_map`); paths, scan returns and the robot are in map coordinates around the pose.
+    """
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 8))
     pose = report.pose
     draw_map(ax, report.occ_map)
@@ -140,10 +168,7 @@ def plot_plan(report: PlanReport, path: str | Path) -> Path:
     ax.set_title(f"state: {report.plan.state}, damping {report.damping_ns_per_m:.2f} N·s/m")
     ax.legend(loc="upper right", fontsize=7)
     fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return fig
 
 
 

@@ -27,7 +27,8 @@ def reported_ranges(distance_m: NDArray[np.float64], lidar: LidarConfig,
     2. A hit closer than `range_min_m` (0 included: the lidar inside an obstacle): `-inf`, too
        close.
     3. With `rng`, every return gets zero-mean Gaussian noise of standard deviation
-       `noise_std_m` and is clipped to [range_min, range_max]. One draw is taken for every beam,
+       `noise_std_m` and is clipped to [range_min, range_max) (range_max itself reads as no
+       return). One draw is taken for every beam,
        returns or not, so the noise stream does not depend on the scene.
 
     Args:
@@ -45,6 +46,8 @@ def reported_ranges(distance_m: NDArray[np.float64], lidar: LidarConfig,
     if rng is not None:
         noise = rng.normal(0.0, lidar.noise_std_m, ranges.shape)
         valid = np.isfinite(ranges)
+        # Just below range_max: a reading at range_max means "no return" (REP 117, Stage,
+        # laser_geometry), and a wall within range must not vanish by its noise.
         ranges[valid] = np.clip(ranges[valid] + noise[valid], lidar.range_min_m,
-                                lidar.range_max_m)
+                                np.nextafter(lidar.range_max_m, 0.0))
     return ranges

@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from walker.core.config import read_yaml
 from walker.core.messages import Pose2D
-from walker.errors import MapError
+from walker.errors import InputError, MapError
 
 MapMode = Literal["trinary", "scale", "raw"]
 
@@ -184,6 +184,56 @@ class OccupancyMap:
         c, s = math.cos(self.origin.yaw_rad), math.sin(self.origin.yaw_rad)
         return self.origin.x_m + c * u - s * v, self.origin.y_m + s * u + c * v
 
+    @property
+    def corners_m(self) -> NDArray[np.float64]:
+        """The grid's four corners in the map frame (m), shape (4, 2), counter-clockwise in the
+        grid's own frame: the origin corner, the end of the u (column) edge, the far corner and
+        the end of the v (row) edge. With a yaw the grid is not axis-aligned in the map frame."""
+        o = self.origin
+        c, s = math.cos(o.yaw_rad), math.sin(o.yaw_rad)
+        u = np.array([0.0, self.width_m, self.width_m, 0.0])
+        v = np.array([0.0, 0.0, self.height_m, self.height_m])
+        return np.stack([o.x_m + c * u - s * v, o.y_m + s * u + c * v], axis=1)
+
+    def describe_extent(self) -> str:
+        """The area the grid covers, for messages.
+
+        Axis-aligned bounds (x, y in the map frame) when the origin has no yaw. Otherwise the
+        bounds in the grid's own frame (u along the columns, v along the rows, from the origin
+        corner) and the four map-frame corners, since x/y bounds would describe a different
+        rectangle.
+        """
+        o = self.origin
+        if o.yaw_rad == 0.0:
+            return (f"x {_num(o.x_m)}..{_num(o.x_m + self.width_m)} m, "
+                    f"y {_num(o.y_m)}..{_num(o.y_m + self.height_m)} m")
+        corners = ", ".join(f"({_num(x)}, {_num(y)})" for x, y in self.corners_m)
+        return (f"u 0..{_num(self.width_m)} m, v 0..{_num(self.height_m)} m in its grid frame "
+                f"(origin ({_num(o.x_m)}, {_num(o.y_m)}) rotated by "
+                f"{_num(math.degrees(o.yaw_rad))} deg), map-frame corners {corners}")
+
+    def locate(self, x_m: float, y_m: float, what: str = "pose") -> tuple[int, int]:
+        """The (row, col) of the cell holding one map-frame point (m), or an error.
+
+        Args:
+            x_m, y_m: the point in the map frame, metres.
+            what: how the message names the point, e.g. "pose" or "/maps/lab.yaml: pose".
+
+        Raises:
+            InputError: the point is off the grid; the message gives the grid's extent
+                (`describe_extent`) and, for a rotated grid, the point's own grid coordinates.
+        """
+        rows, cols = self.world_to_cell(x_m, y_m)
+        row, col = int(rows), int(cols)
+        if bool(self.in_bounds(row, col)):
+            return row, col
+        where = ""
+        if self.origin.yaw_rad != 0.0:
+            u, v = self.world_to_grid(x_m, y_m)
+            where = f"; the pose is at u {_num(float(u))}, v {_num(float(v))} m in the grid frame"
+        raise InputError(f"{what} ({x_m:g}, {y_m:g}) is off the map, which covers "
+                         f"{self.describe_extent()}{where}")
+
     def in_bounds(self, rows: ArrayLike, cols: ArrayLike) -> NDArray[np.bool_]:
         """True where (rows, cols) index a cell of the grid (element-wise)."""
         r = np.asarray(rows)
@@ -202,6 +252,12 @@ class OccupancyMap:
         h, w = self.shape
         hit = self.occupied[np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1)]
         return np.asarray(hit & inside)
+
+
+def _num(value: float) -> str:
+    """A length or angle for messages: %g of the value rounded to 1e-6, so that cos(90 deg)
+    ~ 6e-17 prints as 0, and never '-0'."""
+    return f"{round(value, 6) + 0.0:g}"
 
 
 # --------------------------------------------------------------------------- YAML

@@ -119,18 +119,24 @@ def resolve_map(name_or_path: str | Path) -> Path:
     return shipped_map(str(name_or_path))
 
 
-def check_pose_on_map(occ_map: OccupancyMap, pose: Pose2D, path: Path | None = None) -> None:
-    """Refuse a pose off the map or inside an obstacle (a typo, not a situation to plan in)."""
-    rows, cols = occ_map.world_to_cell(pose.x_m, pose.y_m)
-    where = f"{path}: " if path is not None else ""
-    if not bool(occ_map.in_bounds(rows, cols)):
-        o = occ_map.origin
+def check_pose_on_map(occ_map: OccupancyMap, pose: Pose2D, path: Path | None = None,
+                      allow_unknown: bool = False) -> None:
+    """Refuse a pose off the map, inside an obstacle, or in unknown map space unless
+    `allow_unknown` (a typo or a wrong map, not a situation to plan in).
+
+    Unknown cells (grey in a map_server image) were never observed: nothing there says the
+    robot could stand there. Off the map, the message gives the map's extent, in its own grid
+    frame when the map_server origin has a yaw (`OccupancyMap.describe_extent`).
+    """
+    what = f"{path}: pose" if path is not None else "pose"
+    row, col = occ_map.locate(pose.x_m, pose.y_m, what=what)
+    if bool(occ_map.occupied[row, col]):
+        raise InputError(f"{what} ({pose.x_m:g}, {pose.y_m:g}) is inside an obstacle")
+    if bool(occ_map.unknown[row, col]) and not allow_unknown:
         raise InputError(
-            f"{where}pose ({pose.x_m:g}, {pose.y_m:g}) is off the map, which covers x "
-            f"{o.x_m:g}..{o.x_m + occ_map.width_m:g} m, y {o.y_m:g}..{o.y_m + occ_map.height_m:g} m"
+            f"{what} ({pose.x_m:g}, {pose.y_m:g}) is in unknown map space (cell row {row}, "
+            f"column {col} was never observed); pass --allow-unknown to plan there anyway"
         )
-    if bool(occ_map.occupied[rows, cols]):
-        raise InputError(f"{where}pose ({pose.x_m:g}, {pose.y_m:g}) is inside an obstacle")
 
 
 def plan_on_map(
@@ -139,12 +145,14 @@ def plan_on_map(
     u_d: float = 0.0,
     omega_d: float = 0.0,
     config: WalkerConfig | None = None,
+    allow_unknown: bool = False,
 ) -> PlanReport:
-    """Cast a scan from the map at the pose and run one planning cycle on it."""
+    """Cast a scan from the map at the pose and run one planning cycle on it (the pose is
+    checked first: `check_pose_on_map`)."""
     config = config or WalkerConfig()
     path = resolve_map(map_name_or_path)
     occ_map = load_map(path)
-    check_pose_on_map(occ_map, pose, path)
+    check_pose_on_map(occ_map, pose, path, allow_unknown)
     scan = cast_scan(occ_map, lidar_pose_in_map(pose, config.grid), config.lidar)
     controller = Controller(config)
     phi_h = config.k_max * omega_d
