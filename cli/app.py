@@ -20,6 +20,24 @@ UsageError = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageE
 ClickException = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
 
 
+def _flags_without_a_type() -> None:
+    """Help shows a flag as `--json`, not `--json <bool>` (typer 0.29 prints the type of every
+    option, flags included, and `--json true` is then refused as an extra argument)."""
+    option = getattr(typer.core, "TyperOption", None)
+    shown = getattr(option, "display_type_rich", None)
+    if shown is None or getattr(shown, "_walker_flags", False):
+        return
+
+    def display_type_rich(self, ctx):  # type: ignore[no-untyped-def]
+        return None if getattr(self, "is_flag", False) else shown(self, ctx)
+
+    display_type_rich._walker_flags = True  # type: ignore[attr-defined]
+    option.display_type_rich = display_type_rich  # type: ignore[union-attr]
+
+
+_flags_without_a_type()
+
+
 def error_exit(exc: WalkerError) -> int:
     """Print a WalkerError as one line on stderr and return its exit code."""
     from rich.console import Console
@@ -49,6 +67,8 @@ class WalkerGroup(TyperGroup):
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except UsageError as exc:
+            if not exc.format_message():  # bare `walker` (or a group): the usage is printed
+                sys.exit(0)
             where = exc.ctx.command_path if exc.ctx is not None else "walker"
             print(f"error: {exc.format_message()} (see '{where} --help')", file=sys.stderr)
             sys.exit(exc.exit_code)
@@ -57,6 +77,9 @@ class WalkerGroup(TyperGroup):
             sys.exit(exc.exit_code)
         except typer.Abort:
             print("aborted", file=sys.stderr)
+            sys.exit(130)
+        except KeyboardInterrupt:  # Ctrl-C before a command installed its own handler
+            print("interrupted", file=sys.stderr)
             sys.exit(130)
         sys.exit(rv if isinstance(rv, int) else 0)
 
@@ -71,13 +94,30 @@ app = typer.Typer(
 )
 
 
+def _version(value: bool) -> None:
+    if value:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            typer.echo(f"walker {version('walker')}")
+        except PackageNotFoundError:  # run from a source tree that was never installed
+            typer.echo("walker (not installed)")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", is_eager=True, callback=_version,
+                                        help="Print the version and exit.")) -> None:
+    """Admittance control, local planning and physics-in-the-loop tests for smart rollators."""
+
+
 def _register() -> None:
     # Imported here so `walker --help` stays the only place that loads every command.
     from walker.cli import config_cmd, plan
 
     app.command("plan")(plan.plan)
     app.add_typer(config_cmd.app, name="config")
-    for optional in ("sim", "identify", "run"):
+    for optional in ("sim", "identify", "run", "log"):
         try:
             module = __import__(f"walker.cli.{optional}_cmd", fromlist=["register"])
         except ModuleNotFoundError as exc:

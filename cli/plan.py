@@ -7,7 +7,6 @@ in its own grid frame when the map_server origin has a yaw), or in unknown map s
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Annotated
@@ -16,6 +15,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from walker.cli.output import echo_json
 from walker.core.config import load_config
 from walker.core.messages import Pose2D
 from walker.errors import InputError
@@ -126,7 +126,7 @@ def plan(
 
         plot_plan(report, plot)
     if as_json:
-        typer.echo(json.dumps(report.to_json()))
+        echo_json(report.to_json())
         return
     console = Console()
     render(report, console)

@@ -30,7 +30,7 @@ def record(
     from walker.sim.record import TRAINING_MOVEMENTS, check_record_options, record_demos
 
     chosen = tuple(movements) if movements else TRAINING_MOVEMENTS
-    check_record_options(out, chosen, reps, fmt)
+    check_record_options(out, chosen, reps, fmt, seed)
     console = Console(stderr=True)
     with Progress(TextColumn("recording"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeRemainingColumn(), console=console) as progress:

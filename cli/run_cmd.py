@@ -21,7 +21,6 @@ input (profile, options), 3 runtime fault (a device lost or faulted, the simulat
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import signal
@@ -32,6 +31,7 @@ from typing import Annotated, Any
 
 import typer
 
+from walker.cli.output import echo_json
 from walker.core.config import WalkerConfig, apply_params
 from walker.runtime.loop import ControlLoop, LoopResult
 from walker.runtime.loop_config import SafetyConfig
@@ -261,6 +261,13 @@ def run_command(
 
                 sc = randomised(find_scenario(scenario), seed)
                 map_name = sc.map
+            else:
+                from walker.world.maps import load_map
+                from walker.world.plan_cycle import resolve_map
+
+                # Here, not in the simulation thread: a wrong --map is one line with a
+                # suggestion, as in `walker plan`.
+                load_map(resolve_map(map_name))
             io = SimIO(map_name=map_name, gui=gui, seed=seed, scenario=sc)
             safety = SafetyConfig()
             title = f"walker run: simulator ({sc.name if sc else map_name})"
@@ -279,7 +286,7 @@ def run_command(
         if clock == "real":
             data["sim"].update(slip_s=io.slip_s, physics_rate=io.real_time_factor())
     if as_json:
-        typer.echo(json.dumps(data, allow_nan=False))
+        echo_json(data)
     else:
         render_summary(result, title, log, Console())
     if result.stop_reason == "fault":

@@ -7,12 +7,13 @@ subcommands.
 
 from __future__ import annotations
 
-import json
 import math
 import os
+import signal
+import threading
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console, Group
@@ -21,6 +22,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 from typer.core import TyperGroup
 
+from walker.cli.output import echo_json
 from walker.core.config import WalkerConfig, apply_params, load_config
 from walker.errors import InputError
 
@@ -220,21 +222,36 @@ def run(
     sim = SimRun(randomised(sc, seed), cfg, seed=seed, gui=gui)
     logger = _open_log(log) if log is not None else None
     console = Console(stderr=True)
+    stop = threading.Event()
+    interrupted = {"yes": False}
+
+    def on_interrupt(signum: int, frame: Any) -> None:
+        interrupted["yes"] = True
+        stop.set()  # the loop ends after this cycle; what ran is summarised
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, on_interrupt) if main else None
     try:
         if as_json:
-            result = sim.run(log=logger)
+            result = sim.run(log=logger, stop=stop)
         else:
-            result = _run_live(sim, console, logger)
+            result = _run_live(sim, console, logger, stop)
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
         if logger is not None:
             logger.close()
     d = result.to_json()
+    if interrupted["yes"]:
+        console.print(f"interrupted at {result.sim_time_s:.2f} s of simulated time; "
+                      "the summary covers the time run")
+        d["interrupted"] = True
     if plot is not None:
         from walker.viz.plotting import plot_run
 
         plot_run(result, plot)
     if as_json:
-        typer.echo(json.dumps(d, allow_nan=False))
+        echo_json(d)
     else:
         Console().print(summary_table(d))
         if log is not None:
@@ -243,10 +260,12 @@ def run(
             console.print(f"figure written to {plot}")
     if d["fault"]:
         raise typer.Exit(3)
+    if interrupted["yes"]:
+        raise typer.Exit(130)
     raise typer.Exit(0 if d["success"] else 1)
 
 
-def _run_live(sim, console: Console, logger):  # type: ignore[no-untyped-def]
+def _run_live(sim, console: Console, logger, stop):  # type: ignore[no-untyped-def]
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                         TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"),
                         TimeRemainingColumn(), console=console)
@@ -261,8 +280,8 @@ def _run_live(sim, console: Console, logger):  # type: ignore[no-untyped-def]
                 progress.update(task, completed=tick.t_s)
                 live.update(Group(live_table(tick), progress))
 
-        result = sim.run(on_tick, log=logger)
-        progress.update(task, completed=sim.scenario.duration_s)
+        result = sim.run(on_tick, log=logger, stop=stop)
+        progress.update(task, completed=result.sim_time_s)
     return result
 
 
@@ -305,8 +324,8 @@ def battery(
     wall = time.perf_counter() - t0
     ok = all(r.successes == r.runs for r in rows)
     if as_json:
-        typer.echo(json.dumps({"success": ok, "seeds": seeds, "wall_time_s": wall,
-                               "scenarios": [r.to_json() for r in rows]}, allow_nan=False))
+        echo_json({"success": ok, "seeds": seeds, "wall_time_s": wall,
+                   "scenarios": [r.to_json() for r in rows]})
     else:
         out = Console()
         for table in battery_tables(rows, f"battery: {len(chosen)} scenarios x {seeds} seeds "

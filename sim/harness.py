@@ -197,14 +197,17 @@ class SimRun:
         self.occ_map = self.env.occ_map
 
     def run(self, on_tick: Callable[[Tick], None] | None = None, *,
-            log: Any | None = None) -> RunResult:
+            log: Any | None = None, stop: threading.Event | None = None) -> RunResult:
         """Run to the scenario's duration; `on_tick` is called at every control cycle.
 
         `log`: a `walker.io.runlog.RunLog` the loop writes, as `walker run --log` does.
+        `stop`: set it (Ctrl-C) to end the run early; the result covers the time run.
         """
         sc = self.scenario
         wall_start = time.perf_counter()
         io, controller, loop, book = build_sim_loop(self.env, self.config, self.seed, log=log)
+        if stop is not None:
+            book.stop = stop  # the scenario's end sets it too
         book.on_tick = on_tick
         book.gui = self.gui
         fault: str | None = None

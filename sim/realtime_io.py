@@ -158,7 +158,7 @@ class SimIO:
     def _build(self) -> Any:
         from walker.sim.engine import EngineConfig
         from walker.sim.env import SimEnv
-        from walker.sim.scenario import Scenario, UserSpec
+        from walker.sim.scenario import MAX_DURATION_S, Scenario, UserSpec
 
         spec = self.user_spec
         if spec is None:
@@ -167,7 +167,8 @@ class SimIO:
             spec = UserSpec(kind="walker", speed_mps=0.5, waypoints=(ahead,))
         scenario = self.scenario or Scenario(
             name="walker run", map=self.map_name,
-            start=(self.pose.x_m, self.pose.y_m, self.pose.yaw_rad), duration_s=1e9, user=spec)
+            start=(self.pose.x_m, self.pose.y_m, self.pose.yaw_rad), user=spec,
+            duration_s=MAX_DURATION_S)  # unused: the loop's --duration or Ctrl-C ends the run
         env = SimEnv(scenario, engine=EngineConfig(gui=self.gui), user_clock_at_enable=True)
         env.reset(self.seed)
         try:

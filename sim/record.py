@@ -100,11 +100,14 @@ def to_recording(result: RunResult, movement: str, speed: str, path: Path) -> Re
     )
 
 
-def check_record_options(out_dir: Path, movements: Sequence[str], reps: int, fmt: str) -> None:
+def check_record_options(out_dir: Path, movements: Sequence[str], reps: int, fmt: str,
+                         seed: int = 0) -> None:
     """Refuse bad options before any run: unknown movements, reps < 1, unknown format, or an
     output folder that already holds files (new demonstrations must not mix with old ones)."""
     if reps < 1:
         raise InputError(f"--reps must be >= 1, got {reps}")
+    if seed < 0:
+        raise InputError(f"--seed must be >= 0, got {seed}")
     if fmt not in ("csv", "mcap"):
         raise InputError(f"--format must be csv or mcap, got {fmt!r}")
     for movement in movements:
@@ -149,7 +152,7 @@ def record_demos(
 ) -> list[Path]:
     """Record movements x speeds x reps demonstrations into `out_dir`, in up to `jobs`
     processes (each demonstration is the same whatever the number); returns the files."""
-    check_record_options(out_dir, movements, reps, fmt)
+    check_record_options(out_dir, movements, reps, fmt, seed)
     tasks = [(movement, speed, rep, seed, fmt, out_dir)
              for movement in movements for speed in SPEEDS for rep in range(reps)]
     worker_count(jobs, len(tasks))  # refuse a bad --jobs before creating the folder

@@ -1,0 +1,5 @@
+"""`python -m walker.cli`: the `walker` command."""
+
+from walker.cli.app import main
+
+main()
