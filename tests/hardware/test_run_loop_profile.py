@@ -60,8 +60,12 @@ def test_controller_config_takes_geometry_mounting_and_limits():
      "push_axis and grip_axis must differ"),
     ({"ft": {"backend": "bota"}}, "left.bota_config is required with backend 'bota'"),
     ({"safety": {"watchdog_s": 0}}, "safety.watchdog_s must be a positive number"),
-    ({"geometry": {"track_m": "wide"}}, r"geometry.track_m: expected float"),
+    ({"geometry": {"track_m": "wide"}}, r"geometry.track_m: expected a finite number"),
     ({"lidar": {"port": "${NOPE}"}}, r"robot.yaml: lidar.port: environment variable NOPE"),
+    ({"limits": {"u_max_mps": 50}}, r"limits.u_max_mps = 50 m/s is beyond the sanity bound "
+                                    r"1.5 m/s; set 'unsafe: true'"),
+    ({"safety": {"ft_stale_s": 100}}, r"safety.ft_stale_s = 100 s is beyond the sanity bound"),
+    ({"limits": {"u_max_mps": 1e6}, "unsafe": "yes"}, r"unsafe: expected bool"),
 ])
 def test_bad_profiles_are_refused_naming_the_key(data, message):
     with pytest.raises(ConfigError, match=message):
@@ -118,3 +122,9 @@ def test_runtime_imports_no_device_ui_or_physics_library():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=50, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_unsafe_true_allows_settings_beyond_the_sanity_bounds():
+    profile = profile_from_dict({"unsafe": True, "limits": {"u_max_mps": 3.0},
+                                 "safety": {"lidar_stale_s": 2.0}}, "robot.yaml:", env={})
+    assert profile.limits.u_max_mps == 3.0 and profile.safety.lidar_stale_s == 2.0

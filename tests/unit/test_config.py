@@ -76,3 +76,12 @@ def test_params_file(tmp_path):
     p.write_text("admittance:\n  mass: 20\n")
     with pytest.raises(ConfigError, match="unknown key 'mass'; did you mean 'mass_kg'"):
         apply_params(WalkerConfig(), p)
+
+
+def test_a_planner_too_fine_to_build_is_refused_with_its_bound():
+    from walker.core.config import BundleConfig
+
+    with pytest.raises(ConfigError, match=r"about 14,544,182 path samples, beyond the bound "
+                                          r"500,000"):
+        BundleConfig(endpoint_spacing_m=0.0001)
+    BundleConfig(endpoint_spacing_m=0.02, sample_step_m=0.02)  # finer than the default: fine

@@ -128,6 +128,9 @@ class GridConfig:
         _non_negative("grid", rear_extent_m=self.rear_extent_m)
 
 
+MAX_BUNDLE_SAMPLES = 500_000  # 50 times the defaults' path samples (BundleConfig)
+
+
 @dataclass(frozen=True)
 class BundleConfig:
     """Arc-line path bundles (SPEC 5): one level per radius."""
@@ -146,6 +149,17 @@ class BundleConfig:
             raise ConfigError(f"bundle.phi_max_rad must be in (0, pi/2), got {self.phi_max_rad!r}")
         _positive("bundle", endpoint_spacing_m=self.endpoint_spacing_m,
                   sample_step_m=self.sample_step_m)
+        # The planner precomputes every path's samples and their grid cells (SPEC 5): about
+        # 2 phi_max R / spacing paths per level, each about 1.5 R / step samples long. The
+        # defaults make about 10,000; far beyond, the tables take minutes and gigabytes.
+        samples = sum((2 * self.phi_max_rad * r / self.endpoint_spacing_m + 1)
+                      * (1.5 * r / self.sample_step_m + 1) for r in self.radii_m)
+        if samples > MAX_BUNDLE_SAMPLES:
+            raise ConfigError(
+                f"bundle: radii_m {list(self.radii_m)}, endpoint_spacing_m "
+                f"{self.endpoint_spacing_m:g} and sample_step_m {self.sample_step_m:g} make "
+                f"about {samples:,.0f} path samples, beyond the bound {MAX_BUNDLE_SAMPLES:,}; "
+                "use a coarser spacing or step")
 
 
 @dataclass(frozen=True)

@@ -263,9 +263,28 @@ class BrakingProfile:
                 raise ConfigError(f"braking.{name} must be a number > 0, got {v!r}")
 
 
+SANITY_BOUNDS: dict[str, tuple[str, str, float, str]] = {
+    # key: (section, field, bound, unit). A judgement: what a rollator at a walking pace with
+    # a user holding it can need, with room to spare (SPEC 9 limits, the loop's safety rules).
+    # A larger value is a typo more often than a choice, so it needs `unsafe: true`.
+    "limits.u_max_mps": ("limits", "u_max_mps", 1.5, "m/s"),
+    "limits.omega_max_radps": ("limits", "omega_max_radps", 2.0, "rad/s"),
+    "limits.accel_max_mps2": ("limits", "accel_max_mps2", 3.0, "m/s²"),
+    "limits.alpha_max_radps2": ("limits", "alpha_max_radps2", 6.0, "rad/s²"),
+    "safety.ft_stale_s": ("safety", "ft_stale_s", 0.1, "s"),
+    "safety.lidar_stale_s": ("safety", "lidar_stale_s", 0.5, "s"),
+    "safety.watchdog_s": ("safety", "watchdog_s", 0.5, "s"),
+    "safety.fault_check_s": ("safety", "fault_check_s", 0.5, "s"),
+}
+
+
 @dataclass(frozen=True)
 class RobotProfile:
-    """Everything `walker run --hardware` needs to know about one rollator."""
+    """Everything `walker run --hardware` needs to know about one rollator.
+
+    Safety-relevant settings beyond `SANITY_BOUNDS` (a 50 m/s speed limit, a 100 s staleness
+    limit) are refused unless the profile says `unsafe: true`.
+    """
 
     name: str = "robot"
     description: str = ""
@@ -276,6 +295,17 @@ class RobotProfile:
     limits: LimitsProfile = field(default_factory=LimitsProfile)
     braking: BrakingProfile = field(default_factory=BrakingProfile)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    unsafe: bool = False
+
+    def __post_init__(self) -> None:
+        if self.unsafe:
+            return
+        for key, (section, name, bound, unit) in SANITY_BOUNDS.items():
+            value = getattr(getattr(self, section), name)
+            if value > bound:
+                raise ConfigError(f"{key} = {value:g} {unit} is beyond the sanity bound "
+                                  f"{bound:g} {unit}; set 'unsafe: true' in the profile to "
+                                  "allow it")
 
     def controller_config(self, base: WalkerConfig | None = None) -> WalkerConfig:
         """The controller configuration for this robot.
