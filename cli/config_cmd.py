@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 import yaml
 
+from walker.cli.output import TableConsole
 from walker.core.config import apply_params, config_to_dict, load_config
 
 app = typer.Typer(help="Inspect the controller configuration.", no_args_is_help=True)
@@ -31,7 +32,6 @@ def show(
     if as_yaml:
         typer.echo(yaml.safe_dump(data, sort_keys=False), nl=False)
         return
-    from rich.console import Console
     from rich.table import Table
 
     table = Table(title="walker configuration", show_lines=False)
@@ -42,4 +42,4 @@ def show(
         for i, (key, value) in enumerate(values.items()):
             shown = repr(value) if isinstance(value, str) else str(value)
             table.add_row(section if i == 0 else "", key, shown)
-    Console().print(table)
+    TableConsole().print(table)

@@ -3,18 +3,22 @@
 Loads CSV files and ROS bags (progress on stderr), fits the linear and angular mass-damper
 models (thesis T-13..T-19), prints the thesis' tables 1-3, the stacked estimates (T-35, T-36)
 and the validation per movement and speed; `--json` prints one JSON object on stdout instead.
+`--out` never replaces an existing params file without `--force`, and is written last, only
+when everything else (fit, figures) succeeded.
 """
 
 from __future__ import annotations
 
-import json
 import math
+from collections.abc import Iterator
+from dataclasses import replace
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
+from walker.cli.output import TableConsole, echo_json
 from walker.errors import RecordingError
 from walker.learn.identification import (
     EQUALIZE_MODES,
@@ -22,6 +26,8 @@ from walker.learn.identification import (
     IdentificationResult,
     IdentifyOptions,
     ModelFit,
+    ValidationRow,
+    check_params_target,
     identify,
     write_params,
 )
@@ -63,11 +69,16 @@ def identify_command(
                             "m (tau_h = (F_R - F_L) d).")
     ] = _OPTIONS.handle_offset_m,
     out: Annotated[
-        Path | None, typer.Option("--out", help="Write the parameters as params.yaml here.")
+        Path | None, typer.Option("--out", help="Write the parameters as params.yaml here "
+                                     "(an existing file only with --force).")
     ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Let --out replace an existing file.")
+    ] = False,
     plot: Annotated[
+        # typer reads help as rich markup: "\\[" keeps "[plot]" from being taken for a style.
         Path | None, typer.Option("--plot", help="Write a validation figure per recording "
-                                     "into this folder (needs walker[plot]).")
+                                     "into this folder (needs walker\\[plot]).")
     ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print one JSON object on stdout, nothing else.")
@@ -105,6 +116,8 @@ def identify_command(
                               handle_offset_m=handle_offset)
     topics = BagTopics(left_wrench=left_topic, right_wrench=right_topic, odom=odom_topic,
                        joint_states=joint_topic, wheel_radius_m=wheel_radius, track_m=track)
+    if out is not None:
+        check_params_target(out, overwrite=force)  # before the work, not after it
     from rich.console import Console
 
     err = Console(stderr=True, highlight=False, soft_wrap=True)
@@ -117,21 +130,17 @@ def identify_command(
     result = identify(loaded.recordings, options)
     for note in result.notes:
         err.print(f"[yellow]note:[/] {_escape(note)}")
+    figures = _plot(result, plot, err) if plot is not None else []
     if out is not None:
-        write_params(result, out)
-    figures = []
-    if plot is not None:
-        from walker.viz.plotting_identify import plot_validation
-
-        figures = plot_validation(result, plot)
+        write_params(result, out, overwrite=force)
     if as_json:
         data = result.to_json()
         data["skipped"] = [{"file": str(p), "reason": r} for p, r in loaded.skipped]
         data["params_file"] = str(out) if out is not None else None
         data["figures"] = [str(f) for f in figures]
-        typer.echo(json.dumps(data, allow_nan=False))
+        echo_json(data)
     else:
-        _print_tables(result, Console())
+        _print_tables(result, TableConsole())
     if out is not None:
         err.print(f"wrote {_escape(str(out))}")
     if plot is not None:
@@ -157,6 +166,30 @@ def _load(paths: list[Path], topics: BagTopics, skip_bad: bool, window: int, err
             bar.update(task, completed=done, total=total, name=path.name)
 
         return load_recordings(paths, topics, skip_bad, min_samples=window, progress=progress)
+
+
+def _plot(result: IdentificationResult, folder: Path, err: Any) -> list[Path]:
+    """Write the validation figures, showing progress on stderr (a bar, or a line each)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    from walker.viz.plotting_identify import plot_validation
+
+    rows = result.validation
+
+    def announced() -> Iterator[ValidationRow]:
+        for i, row in enumerate(rows, 1):
+            err.print(f"figure {i}/{len(rows)}: {_escape(Path(row.file).name)}")
+            yield row
+
+    # plot_validation draws each row as it takes it from `validation`, so an iterator that
+    # reports as it hands them out shows the progress of the real work.
+    if err.is_terminal:
+        with Progress(TextColumn("plotting"), BarColumn(), MofNCompleteColumn(),
+                      console=err, transient=True) as bar:
+            lazy = replace(result, validation=bar.track(rows))  # type: ignore[arg-type]
+            return plot_validation(lazy, folder)
+    lazy = replace(result, validation=announced())  # type: ignore[arg-type]
+    return plot_validation(lazy, folder)
 
 
 _UNITS = {

@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from typing import Any
 
 import typer
+from rich.console import Console
+from rich.table import Table
 
 
 def finite_or_none(value: Any) -> Any:
@@ -31,3 +34,29 @@ def finite_or_none(value: Any) -> Any:
 def echo_json(data: Any) -> None:
     """Print `data` as one line of strict JSON on stdout."""
     typer.echo(json.dumps(finite_or_none(data), allow_nan=False))
+
+
+PIPED_WIDTH = 200  # columns of a table written to a file or a pipe (rich would assume 80)
+
+
+class TableConsole(Console):
+    """A console for result tables that never cuts a value to "…".
+
+    Every column of a printed table folds what does not fit onto the next line instead of
+    cutting it (rich's default), so an 80-column terminal shows every digit. Piped or written
+    to a file, where no terminal sets the width, the width is `PIPED_WIDTH` unless COLUMNS
+    says otherwise, so a table keeps its one line per row.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        if not self.is_terminal and "COLUMNS" not in os.environ and "width" not in kwargs:
+            self.width = PIPED_WIDTH
+
+    def print(self, *objects: Any, **kwargs: Any) -> None:  # type: ignore[override]
+        for obj in objects:
+            if isinstance(obj, Table):
+                for column in obj.columns:
+                    column.overflow = "fold"
+                    column.no_wrap = False
+        super().print(*objects, **kwargs)

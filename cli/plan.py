@@ -15,7 +15,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from walker.cli.output import echo_json
+from walker.cli.output import TableConsole, echo_json
 from walker.core.config import load_config
 from walker.core.messages import Pose2D
 from walker.errors import InputError
@@ -128,7 +128,7 @@ def plan(
     if as_json:
         echo_json(report.to_json())
         return
-    console = Console()
+    console = TableConsole()
     render(report, console)
     if plot is not None:
         Console(stderr=True).print(f"figure written to {plot}")

@@ -31,7 +31,7 @@ from typing import Annotated, Any
 
 import typer
 
-from walker.cli.output import echo_json
+from walker.cli.output import TableConsole, echo_json
 from walker.core.config import WalkerConfig, apply_params
 from walker.runtime.loop import ControlLoop, LoopResult
 from walker.runtime.loop_config import SafetyConfig
@@ -216,6 +216,7 @@ def run_command(
 
     emulated: Any = None
     make_loop: Any = None
+    occ_map: Any = None  # the simulator's map, for the run log's /map
     try:
         if hardware:
             from walker.runtime.hardware_io import HardwareIO
@@ -242,6 +243,7 @@ def run_command(
 
             sc = randomised(find_scenario(scenario or ""), seed)
             env = SimEnv(sc)
+            occ_map = env.occ_map
 
             def make_loop(log: Any, on_armed: Any) -> ControlLoop:
                 return build_sim_loop(env, config, seed, log=log, on_armed=on_armed)[2]
@@ -261,18 +263,17 @@ def run_command(
 
                 sc = randomised(find_scenario(scenario), seed)
                 map_name = sc.map
-            else:
-                from walker.world.maps import load_map
-                from walker.world.plan_cycle import resolve_map
+            from walker.world.maps import load_map
+            from walker.world.plan_cycle import resolve_map
 
-                # Here, not in the simulation thread: a wrong --map is one line with a
-                # suggestion, as in `walker plan`.
-                load_map(resolve_map(map_name))
+            # Here, not in the simulation thread: a wrong --map is one line with a
+            # suggestion, as in `walker plan`.
+            occ_map = load_map(resolve_map(map_name))
             io = SimIO(map_name=map_name, gui=gui, seed=seed, scenario=sc)
             safety = SafetyConfig()
             title = f"walker run: simulator ({sc.name if sc else map_name})"
         result = _run(io, config, safety, log, overwrite_log, duration, yes or not hardware,
-                      emulated, title, as_json, err, make_loop=make_loop)
+                      emulated, title, as_json, err, make_loop=make_loop, occ_map=occ_map)
     finally:
         if emulated is not None:
             emulated.stop()
@@ -288,7 +289,7 @@ def run_command(
     if as_json:
         echo_json(data)
     else:
-        render_summary(result, title, log, Console())
+        render_summary(result, title, log, TableConsole())
     if result.stop_reason == "fault":
         err.print(f"[bold red]error:[/] {_escape(result.fault or 'fault')}")
         raise typer.Exit(3)
@@ -296,7 +297,7 @@ def run_command(
 
 def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | None,
          overwrite: bool, duration: float | None, yes: bool, emulated: Any, title: str,
-         as_json: bool, err: Any, make_loop: Any = None) -> LoopResult:
+         as_json: bool, err: Any, make_loop: Any = None, occ_map: Any = None) -> LoopResult:
     """Run the loop (`make_loop(log, on_armed)` builds it; default: over `io`) with signals
     and the live view."""
     from walker.core.controller import Controller
@@ -305,7 +306,7 @@ def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | No
     if log_dir is not None:
         from walker.io.runlog import RunLog
 
-        run_log = RunLog(log_dir, overwrite=overwrite)
+        run_log = RunLog(log_dir, overwrite=overwrite, occupancy_map=occ_map)
     live: Any = None
 
     def on_armed() -> None:

@@ -22,7 +22,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 from typer.core import TyperGroup
 
-from walker.cli.output import echo_json
+from walker.cli.output import TableConsole, echo_json
 from walker.core.config import WalkerConfig, apply_params, load_config
 from walker.errors import InputError
 
@@ -220,7 +220,7 @@ def run(
         sc = sc.with_duration(duration)
     cfg = effective_config(config, params)
     sim = SimRun(randomised(sc, seed), cfg, seed=seed, gui=gui)
-    logger = _open_log(log) if log is not None else None
+    logger = _open_log(log, sim.occ_map) if log is not None else None
     console = Console(stderr=True)
     stop = threading.Event()
     interrupted = {"yes": False}
@@ -253,7 +253,7 @@ def run(
     if as_json:
         echo_json(d)
     else:
-        Console().print(summary_table(d))
+        TableConsole().print(summary_table(d))
         if log is not None:
             console.print(f"log written to {log}")
         if plot is not None:
@@ -285,10 +285,10 @@ def _run_live(sim, console: Console, logger, stop):  # type: ignore[no-untyped-d
     return result
 
 
-def _open_log(directory: Path):  # type: ignore[no-untyped-def]
+def _open_log(directory: Path, occ_map: Any):  # type: ignore[no-untyped-def]
     from walker.io.runlog import RunLog
 
-    return RunLog(directory)
+    return RunLog(directory, occupancy_map=occ_map)  # /map, latched
 
 
 @app.command("battery")
@@ -327,7 +327,7 @@ def battery(
         echo_json({"success": ok, "seeds": seeds, "wall_time_s": wall,
                    "scenarios": [r.to_json() for r in rows]})
     else:
-        out = Console()
+        out = TableConsole()
         for table in battery_tables(rows, f"battery: {len(chosen)} scenarios x {seeds} seeds "
                                           f"({wall:.0f} s wall)"):
             out.print(table)

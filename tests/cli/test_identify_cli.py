@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -204,3 +206,108 @@ def test_help_lists_the_options():
                    "--skip-bad", "--left-topic", "--right-topic", "--odom-topic", "--joint-topic",
                    "--wheel-radius", "--track"):
         assert option in result.stdout
+
+
+# Hostile-tester report on `walker identify` (items 1, 3, 4, 8, 9)
+
+
+def copy_with(source: Path, target: Path, *, t_scale: float = 1.0,
+              cell: tuple[int, str, str] | None = None) -> Path:
+    """A copy of a demonstration CSV, its time column scaled, or one (row, column) cell set."""
+    lines = source.read_text(encoding="utf-8").splitlines()
+    header = lines[0].split(",")
+    rows = [line.split(",") for line in lines[1:]]
+    for row in rows:
+        row[0] = repr(float(row[0]) * t_scale)
+    if cell is not None:
+        index, column, text = cell
+        rows[index][header.index(column)] = text
+    target.write_text("\n".join([lines[0], *(",".join(r) for r in rows)]) + "\n",
+                      encoding="utf-8")
+    return target
+
+
+def test_time_in_milliseconds_exits_2_naming_the_period(demo_dir, tmp_path):
+    path = copy_with(demo_dir / "forward_slow_1.csv", tmp_path / "forward_slow_1.csv",
+                     t_scale=1000.0)
+    result = invoke(str(path), "--json")
+    assert result.exit_code == 2, result.output
+    assert result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert f"{path}: column 't' has a median sample period of 10 (ms?) where 0.01 s" in lines[0]
+
+
+@pytest.mark.parametrize("text", ["1e300", "inf", "nan"])
+def test_a_huge_or_non_finite_cell_exits_2_naming_row_and_column(demo_dir, tmp_path, text):
+    path = copy_with(demo_dir / "forward_slow_1.csv", tmp_path / "forward_slow_1.csv",
+                     cell=(500, "right_fz", text))  # data row 501: file line 502
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a numpy RuntimeWarning would fail the run
+        result = invoke(str(path))
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert str(path) in lines[0] and "column 'right_fz'" in lines[0]
+    assert "line 502 (t=5 s)" in lines[0]
+    assert "varied pushes" not in lines[0] and "Warning" not in result.stderr
+
+
+def test_out_never_replaces_an_existing_file_without_force(demo_dir, tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text("admittance: {mass_kg: 30.0}\n", encoding="utf-8")
+    files = [str(demo_dir / f"{m}_slow_1.csv") for m in LINEAR_MOVEMENTS]
+    refused = invoke(*files, "--out", str(params))
+    assert refused.exit_code == 2
+    lines = refused.stderr.strip().splitlines()
+    assert lines == [f"error: {params}: already exists; pass --force to overwrite it"]
+    assert refused.stdout == ""  # refused before any work
+    assert params.read_text(encoding="utf-8") == "admittance: {mass_kg: 30.0}\n"
+    forced = invoke(*files, "--out", str(params), "--force", "--json")
+    assert forced.exit_code == 0, forced.output
+    mass = json.loads(forced.stdout)["linear"]["mass_kg"]
+    assert apply_params(WalkerConfig(), params).admittance.mass_kg == pytest.approx(mass, rel=1e-12)
+
+
+def test_a_failed_run_leaves_no_params_file(demo_dir, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
+    params = tmp_path / "params.yaml"
+    result = invoke(str(demo_dir / "forward_slow_1.csv"), "--out", str(params),
+                    "--plot", str(tmp_path / "figs"))
+    assert result.exit_code == 2
+    assert not params.exists()  # the fit is written last, once the figures are made
+
+
+def test_a_failed_write_keeps_the_old_params_whole(demo_dir, tmp_path, monkeypatch):
+    params = tmp_path / "params.yaml"
+    params.write_text("admittance: {mass_kg: 30.0}\n", encoding="utf-8")
+
+    def disk_full(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", disk_full)
+    result = invoke(str(demo_dir / "forward_slow_1.csv"), "--out", str(params), "--force")
+    assert result.exit_code == 2
+    error = result.stderr.strip().splitlines()[-1]  # after the note on the angular model
+    assert error == f"error: {params}: cannot write (No space left on device)"
+    assert params.read_text(encoding="utf-8") == "admittance: {mass_kg: 30.0}\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["params.yaml"]
+
+
+def test_plot_shows_progress_per_figure(demo_dir, tmp_path):
+    pytest.importorskip("matplotlib")
+    result = invoke(str(demo_dir / "forward_slow_1.csv"), str(demo_dir / "turn360_left_fast_1.csv"),
+                    "--plot", str(tmp_path / "figs"), "--json")
+    assert result.exit_code == 0, result.output
+    lines = result.stderr.splitlines()
+    first = lines.index("figure 1/2: forward_slow_1.csv")
+    second = lines.index("figure 2/2: turn360_left_fast_1.csv")
+    done = next(i for i, line in enumerate(lines) if line.startswith("wrote 2 figure(s)"))
+    assert first < second < done
+
+
+def test_plot_help_names_the_extra():
+    result = runner.invoke(app, ["identify", "--help"], env={"COLUMNS": "200"})
+    assert result.exit_code == 0
+    assert "(needs walker[plot])" in result.stdout

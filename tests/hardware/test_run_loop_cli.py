@@ -121,10 +121,12 @@ def test_killed_process_the_device_watchdog_stops_the_wheels(emu, tmp_path):
         proc.kill()
     assert emu.drive.watchdog_trips == 1
     assert stopped - killed < 0.2 + 0.15  # watchdog_s of emulated.yaml, plus scheduling
-    # The log kept what was flushed before the kill; recovery makes it a complete bag.
-    assert not (log / "metadata.yaml").exists()
-    recover_run_log(log)
+    # The log is a complete bag as of its last flush before the kill, readable as it is;
+    # recovery finds nothing to repair.
+    assert (log / "metadata.yaml").exists()
     topics = read_topics(log)
+    assert len(topics["/cmd_vel"]) >= 100
+    assert recover_run_log(log).action == "complete"
     assert len(topics["/cmd_vel"]) >= 100
     assert max(m.linear.x for m in topics["/cmd_vel"]) > 0.3
 

@@ -22,15 +22,19 @@ from rosbags.highlevel import AnyReader  # noqa: E402
 runner = CliRunner()
 
 
-def commands(bag) -> np.ndarray:  # type: ignore[no-untyped-def]
-    """(stamp ns, u, omega) of every /cmd_vel message, in log order."""
-    rows = []
+def commands(bag) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """(bag time ns since the first /cmd_vel message, (u, omega)) of every /cmd_vel message,
+    in log order. Logs are stamped on the wall clock of their own start, so only the times
+    relative to the run compare between two runs."""
+    stamps, rows = [], []
     with AnyReader([bag]) as reader:
         conns = [c for c in reader.connections if c.topic == "/cmd_vel"]
         for conn, t_ns, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
-            rows.append((float(t_ns), msg.linear.x, msg.angular.z))
-    return np.asarray(rows)
+            stamps.append(t_ns)
+            rows.append((msg.linear.x, msg.angular.z))
+    t = np.asarray(stamps, dtype=np.int64)
+    return t - t[0], np.asarray(rows)
 
 
 def test_walker_sim_and_walker_run_on_the_simulated_clock_send_the_same_commands(tmp_path):
@@ -43,15 +47,17 @@ def test_walker_sim_and_walker_run_on_the_simulated_clock_send_the_same_commands
                             "--seed", "3", "--duration", "4", "--log", str(run_log), "--json"])
     assert r.exit_code == 0, r.output
     assert json.loads(r.output)["stop_reason"] == "duration"
-    a, b = commands(sim_log), commands(run_log)
+    (ta, a), (tb, b) = commands(sim_log), commands(run_log)
     assert len(b) >= 400
-    moving = np.abs(b[:, 1]) > 0.05
+    moving = np.abs(b[:, 0]) > 0.05
     assert moving.sum() > 100, "the user must have pushed the robot into motion"
     # `walker run` stopped earlier (4 s after arming against 6 s of simulated time), and its
-    # shutdown zero is its last message; everything before is the same, bit for bit.
+    # shutdown zero is its last message; everything before is the same, bit for bit, at the
+    # same times since the first command (1 ns: each log rounds its own wall-clock start).
     n = len(b) - 1
     assert np.array_equal(a[:n], b[:n])
-    assert b[-1, 1] == 0.0 and b[-1, 2] == 0.0
+    assert np.max(np.abs(ta[:n] - tb[:n])) <= 1
+    assert b[-1, 0] == 0.0 and b[-1, 1] == 0.0
 
 
 def test_a_lidar_that_goes_quiet_fires_the_stale_lidar_gate_and_stops_forward_motion():

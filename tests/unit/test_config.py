@@ -78,6 +78,20 @@ def test_params_file(tmp_path):
         apply_params(WalkerConfig(), p)
 
 
+def test_other_sections_of_a_params_file_are_applied_or_refused(tmp_path):
+    p = tmp_path / "params.yaml"
+    p.write_text("admittance:\n  mass_kg: 20.5\ngrid:\n  resolution_m: 0.1\n")
+    c = apply_params(WalkerConfig(), p)
+    assert c.grid.resolution_m == 0.1 and c.admittance.mass_kg == 20.5
+    assert c.grid.lidar_x_m == WalkerConfig().grid.lidar_x_m  # the rest of the section is kept
+    p.write_text("admittance:\n  mass_kg: 20.5\ngird:\n  resolution_m: 0.1\n")
+    with pytest.raises(ConfigError, match="unknown section 'gird'; did you mean 'grid'"):
+        apply_params(WalkerConfig(), p)
+    p.write_text("admittance:\n  mass_kg: 20.5\nk_max: 2\n")
+    with pytest.raises(ConfigError, match="unknown section 'k_max'"):
+        apply_params(WalkerConfig(), p)
+
+
 def test_a_planner_too_fine_to_build_is_refused_with_its_bound():
     from walker.core.config import BundleConfig
 

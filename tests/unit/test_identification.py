@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import subprocess
 import sys
 
@@ -13,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from walker.core.config import AdmittanceConfig, WalkerConfig, apply_params
-from walker.errors import ConfigError, IdentificationError, RecordingError
+from walker.errors import ConfigError, IdentificationError, InputError, RecordingError
 from walker.learn.identification import (
     ANGULAR_MOVEMENTS,
     LINEAR_MOVEMENTS,
@@ -317,11 +318,108 @@ def test_params_file_round_trip(noisy_set, tmp_path):
     assert cfg.angular_damping_nms == pytest.approx(result.angular.damping, rel=1e-12)
 
 
+# Time gaps (hostile-tester report, item 2)
+
+
+def with_gap(rec: Recording, at_s: float, gap_s: float) -> Recording:
+    """The same samples with the clock jumping `gap_s` forward after `at_s` (logging paused)."""
+    t = rec.t + np.where(rec.t > at_s, gap_s, 0.0)
+    return dataclasses.replace(rec, t=t)
+
+
+def test_a_100_s_gap_gives_the_same_fit_as_without_it():
+    recs = synthesize_set(LINEAR_MOVEMENTS, np.random.default_rng(1), speeds=("medium",),
+                          params=TRUE, noise=NOISE)
+    whole = identify(recs)
+    gapped = identify([with_gap(r, r.duration_s / 2, 100.0) for r in recs])
+    # Only the half window either side of each gap is lost: the same fit within 0.1 %
+    # (filtering across the gap used to bias the damping by 20 %).
+    assert rel(gapped.linear.mass_or_inertia, whole.linear.mass_or_inertia) < 1e-3
+    assert rel(gapped.linear.damping, whole.linear.damping) < 1e-3
+    assert sum("1 time gap(s) (longest 100.01 s" in note for note in gapped.notes) == 3
+
+
+def test_nothing_is_filtered_or_differentiated_across_a_gap():
+    rec = synthesize_recording("forward", "medium", np.random.default_rng(2), params=TRUE,
+                               noise=NO_NOISE)
+    p = prepare_recording(with_gap(rec, 9.0, 100.0))
+    n = rec.n_samples
+    k = int(np.count_nonzero(rec.t <= 9.0))  # samples before the gap
+    assert p.segments == (slice(0, k), slice(k, n))
+    assert p.fit_slices == (slice(25, k - 25), slice(k + 25, n - 25))
+    assert p.design("linear").shape == (n - 4 * 25, 3)
+    # Each stretch is filtered on its own: its values are those of filtering that stretch alone.
+    alone = prepare_recording(dataclasses.replace(
+        rec, t=rec.t[k:], left_fz=rec.left_fz[k:], right_fz=rec.right_fz[k:], v=rec.v[k:],
+        omega=rec.omega[k:]))
+    np.testing.assert_allclose(p.dv[k:], alone.dv, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(p.v[k:], alone.v, rtol=0, atol=1e-12)
+    # Validation restarts at each stretch and stays exact on the clean model.
+    row = identify([with_gap(rec, 9.0, 100.0)]).validation[0]
+    assert row.r2_v > 0.999
+
+
+def test_a_stretch_shorter_than_the_window_is_left_out_with_a_note():
+    rec = synthesize_recording("forward", "medium", np.random.default_rng(3), params=TRUE,
+                               noise=NOISE)
+    # Gaps after 8.0 s and after 8.3 s: 30 samples in between, fewer than the 51 of the window.
+    gapped = with_gap(with_gap(rec, 8.0, 50.0), 58.3, 50.0)
+    p = prepare_recording(gapped)
+    assert len(p.segments) == 2
+    assert p.t.size == rec.n_samples - 30
+    assert any("30 samples between time gaps (t=58.01..58.3 s) are fewer than the filter "
+               "window of 51: left out" in note for note in p.notes)
+    result = identify([gapped])
+    assert any("left out" in note for note in result.notes)
+
+
+def test_only_too_short_stretches_is_an_error_naming_the_file():
+    t = np.concatenate([np.arange(30) * 0.01, 100 + np.arange(40) * 0.01])
+    z = np.zeros_like(t)
+    rec = Recording("forward_slow_1.csv", "forward", "slow", t=t, left_fz=z, right_fz=z, v=z,
+                    omega=z)
+    with pytest.raises(RecordingError, match=r"forward_slow_1\.csv: no stretch between its 1 time "
+                       r"gap\(s\) is as long as the filter window of 51 samples \(longest: 40\)"):
+        prepare_recording(rec)
+
+
+# params.yaml is never replaced silently, nor left half-written (report item 3)
+
+
+def test_write_params_refuses_an_existing_file_unless_told(noisy_set, tmp_path):
+    result = identify(noisy_set)
+    path = tmp_path / "params.yaml"
+    path.write_text("admittance: {mass_kg: 30.0}\n", encoding="utf-8")
+    with pytest.raises(InputError, match=r"params\.yaml: already exists; pass --force"):
+        write_params(result, path)
+    assert path.read_text(encoding="utf-8") == "admittance: {mass_kg: 30.0}\n"
+    write_params(result, path, overwrite=True)
+    assert apply_params(WalkerConfig(), path).admittance.mass_kg == pytest.approx(
+        result.linear.mass_or_inertia, rel=1e-12)
+    assert [p.name for p in tmp_path.iterdir()] == ["params.yaml"]  # no temporary file left
+
+
+def test_a_failed_write_keeps_the_old_file_whole(noisy_set, tmp_path, monkeypatch):
+    result = identify(noisy_set)
+    path = tmp_path / "params.yaml"
+    path.write_text("admittance: {mass_kg: 30.0}\n", encoding="utf-8")
+
+    def disk_full(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", disk_full)
+    with pytest.raises(ConfigError, match=r"params\.yaml: cannot write \(No space left"):
+        write_params(result, path, overwrite=True)
+    assert path.read_text(encoding="utf-8") == "admittance: {mass_kg: 30.0}\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["params.yaml"]
+
+
 @pytest.mark.parametrize("kwargs, field", [
     ({"window": 50}, "identify.window"),
     ({"polyorder": 51}, "identify.polyorder"),
     ({"equalize": "stretch"}, "identify.equalize"),
     ({"handle_offset_m": 0.0}, "identify.handle_offset_m"),
+    ({"gap_periods": 1.0}, "identify.gap_periods"),
 ])
 def test_options_are_validated(kwargs, field):
     with pytest.raises(ConfigError, match=field):

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import re
+import shutil
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -134,6 +137,74 @@ def test_bad_csv_is_refused_naming_file_and_problem(tmp_path, text, message):
         load_recording(path)
 
 
+# Time base, plausible values, byte-order mark (hostile-tester report, items 1, 4, 5)
+
+
+def rows_with(t, left=None) -> str:
+    """CSV rows of a recording at times t (s or any unit) with a given left force column."""
+    left = np.arange(t.size, dtype=float) if left is None else left
+    return "".join(f"{float(ti)!r},{float(fl)!r},2.0,0.1,0.0\n"
+                   for ti, fl in zip(t, left, strict=True))
+
+
+@pytest.mark.parametrize("scale, found", [
+    (1e3, r"median sample period of 10 \(ms\?\)"),
+    (1e6, r"median sample period of 10000 \(us\?\)"),
+    (50.0, r"median sample period of 0\.5"),  # 2 Hz: no unit explains it
+])
+def test_a_time_base_that_is_not_seconds_at_100_hz_is_refused(tmp_path, scale, found):
+    t = np.arange(60) * 0.01 * scale
+    path = write_text(tmp_path / "forward_slow_1.csv", HEADER + "\n" + rows_with(t))
+    with pytest.raises(RecordingError, match=rf"forward_slow_1\.csv: column 't' has a {found}.* "
+                       r"where 0\.01 s \(100 Hz\) is expected; time must be in seconds"):
+        load_recording(path)
+
+
+@pytest.mark.parametrize("period_s", [1e-3, 0.0025, 0.01, 0.05, 0.1])
+def test_sensor_rates_from_10_hz_to_1_khz_pass_the_time_base_check(tmp_path, period_s):
+    t = np.arange(60) * period_s
+    path = write_text(tmp_path / "forward_slow_1.csv", HEADER + "\n" + rows_with(t))
+    assert load_recording(path).dt_s == pytest.approx(period_s, rel=1e-9)
+
+
+@pytest.mark.parametrize("cell, shown", [("1e300", "1e+300"), ("-2e4", "-20000")])
+def test_an_implausible_value_names_file_line_and_column(tmp_path, cell, shown):
+    left = [str(float(i)) for i in range(60)]
+    left[3] = cell  # data row 4 is file line 5
+    rows = "".join(f"{0.01 * i!r},{left[i]},2.0,0.1,0.0\n" for i in range(60))
+    path = write_text(tmp_path / "forward_slow_1.csv", HEADER + "\n" + rows)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no numpy overflow warning may escape
+        with pytest.raises(RecordingError, match=rf"forward_slow_1\.csv: column 'left_fz' is "
+                           rf"{re.escape(shown)} at line 5 \(t=0\.03 s\); expected a push "
+                           r"force within \+-10000 N"):
+            load_recording(path)
+
+
+def test_time_far_beyond_any_clock_is_refused(tmp_path):
+    t = np.arange(60) * 0.01
+    t[-1] = 1e300  # the median period is fine; the last stamp is not
+    path = write_text(tmp_path / "forward_slow_1.csv", HEADER + "\n" + rows_with(t))
+    with pytest.raises(RecordingError, match=r"column 't' is 1e\+300 at line 61; expected a time "
+                       r"within \+-1e\+10 s"):
+        load_recording(path)
+
+
+@pytest.mark.parametrize("extra", ["", ",state\n"], ids=["numeric", "with text column"])
+def test_a_utf8_byte_order_mark_is_read(tmp_path, extra):
+    header = HEADER + (",state" if extra else "")
+    body = "".join(line + (",normal" if extra else "") + "\n"
+                   for line in good_rows().splitlines())
+    plain = write_text(tmp_path / "forward_slow_1.csv", header + "\n" + body)
+    excel = tmp_path / "bom" / "forward_slow_1.csv"
+    excel.parent.mkdir()
+    excel.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())  # Excel's "CSV UTF-8"
+    a, b = load_recording(plain), load_recording(excel)
+    for name in ("t", "left_fz", "right_fz", "v", "omega"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
+    assert set(b.extras) == set(a.extras)
+
+
 def test_too_short_for_the_filter_window(tmp_path):
     path = write_text(tmp_path / "forward_slow_1.csv", HEADER + "\n" + good_rows(8))
     with pytest.raises(RecordingError, match=r"forward_slow_1\.csv: 8 samples is too short for "
@@ -204,7 +275,8 @@ def test_folders_expand_to_csv_bags_and_ros2_folders(tmp_path):
     ("absent.csv", "no such file or folder"),
     ("notes.txt", "unsupported recording format '.txt'"),
     ("empty_dir", "no recordings in this folder"),
-    ("lonely.mcap", "a ROS 2 storage file without metadata.yaml"),
+    # A bare storage file is read (no metadata.yaml needed); an empty one is not a bag.
+    ("forward_slow_1.mcap", "(not a readable ROS bag|reading ROS bags needs)"),
 ])
 def test_unusable_paths(tmp_path, name, message):
     target = tmp_path / name
@@ -498,3 +570,97 @@ def test_missing_rosbags_says_how_to_install(tmp_path, monkeypatch):
     with pytest.raises(RecordingError, match=r"forward_slow_1\.bag: reading ROS bags needs the "
                        r"'rosbags' package, .*install it with: pip install 'walker\[ros\]'"):
         load_recording(path)
+
+
+# Bags with service events, bare storage files, implausible values (report items 4, 6, 7)
+
+SERVICE_EVENT = "rcl_interfaces/srv/GetParameters_Event"
+_SEPARATOR = "=" * 80 + "\n"
+# As rosbag2 (Jazzy) records `--all-services`: the event type's full ros2msg definition, which
+# names the service's Request/Response under .../srv/..., and a type hash.
+SERVICE_EVENT_DEFINITION = (
+    "service_msgs/ServiceEventInfo info\nGetParameters_Request[<=1] request\n"
+    "GetParameters_Response[<=1] response\n"
+    + _SEPARATOR + "MSG: service_msgs/ServiceEventInfo\nuint8 event_type\n"
+    "builtin_interfaces/Time stamp\nchar[16] client_gid\nint64 sequence_number\n"
+    + _SEPARATOR + "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+    + _SEPARATOR + "MSG: rcl_interfaces/GetParameters_Request\nstring[] names\n"
+    + _SEPARATOR + "MSG: rcl_interfaces/GetParameters_Response\nParameterValue[] values\n"
+    + _SEPARATOR + "MSG: rcl_interfaces/ParameterValue\nuint8 type\nbool bool_value\n")
+
+
+def bag_with_service_events(path: Path, kind: str, n_services: int) -> Path:
+    """small_bag's streams plus `n_services` service-event topics with a few events each."""
+    msgs = Msgs(kind)
+    ms = 1_000_000
+    plugin = StoragePlugin.MCAP if kind == "mcap" else StoragePlugin.SQLITE3
+    with Writer2(path, version=9, storage_plugin=plugin) as writer:
+        conns = {topic: writer.add_connection(topic, msgtype, typestore=msgs.ts)
+                 for topic, msgtype in (("/left_ft/wrench", WRENCH), ("/right_ft/wrench", WRENCH),
+                                        ("/odom", ODOM))}
+        services = [writer.add_connection(f"/node{i}/get_parameters/_service_event",
+                                          SERVICE_EVENT, msgdef=SERVICE_EVENT_DEFINITION,
+                                          rihs01="RIHS01_" + "ab" * 32)
+                    for i in range(n_services)]
+        for k in range(60):
+            ns = EPOCH_NS + k * 10 * ms
+            for topic, msg, msgtype in (("/left_ft/wrench", msgs.wrench(ns, float(k)), WRENCH),
+                                        ("/right_ft/wrench", msgs.wrench(ns, 0.0), WRENCH),
+                                        ("/odom", msgs.odom(ns, 0.0, 0.0), ODOM)):
+                writer.write(conns[topic], ns, msgs.ts.serialize_cdr(msg, msgtype))
+            if k % 20 == 0:
+                for conn in services:
+                    writer.write(conn, ns, bytes(48))  # never decoded
+    return path
+
+
+@pytest.mark.parametrize("kind", ["mcap", "db3"])
+def test_service_event_topics_do_not_stop_the_bag(tmp_path, kind):
+    plain = load_recording(small_bag(tmp_path, kind))
+    path = bag_with_service_events(tmp_path / "with_services" / "forward_slow_1", kind, 19)
+    rec = load_recording(path)
+    for name in ("t", "left_fz", "right_fz", "v", "omega"):
+        np.testing.assert_array_equal(getattr(rec, name), getattr(plain, name))
+    # A missing topic lists the others on one line, the 19 service events as one count.
+    with pytest.raises(RecordingError) as info:
+        load_recording(path, topics=BagTopics(left_wrench="/handles/left"))
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.endswith("its topics: /left_ft/wrench (geometry_msgs/msg/WrenchStamped), "
+                            "/odom (nav_msgs/msg/Odometry), /right_ft/wrench "
+                            "(geometry_msgs/msg/WrenchStamped) and 19 service-event topic(s)")
+
+
+@pytest.mark.parametrize("kind, suffix", [("mcap", ".mcap"), ("db3", ".db3")])
+def test_bare_storage_files_without_metadata_are_read(tmp_path, kind, suffix):
+    folder = small_bag(tmp_path, kind)
+    expected = load_recording(folder)
+    storage = next(folder.glob(f"*{suffix}"))
+    # 1. the file itself, alone in a folder (its metadata.yaml was not copied)
+    alone = tmp_path / "copied"
+    alone.mkdir()
+    bare = Path(shutil.copy(storage, alone / f"forward_slow_1{suffix}"))
+    # 2. a bag folder whose metadata.yaml is lost, storage named as ros2 bag record names it
+    lost = tmp_path / "lost" / "backward_fast_2"
+    lost.mkdir(parents=True)
+    shutil.copy(storage, lost / f"backward_fast_2_0{suffix}")
+    loaded = load_recordings([bare, lost.parent]).recordings
+    assert [(r.path.name, r.movement, r.speed) for r in loaded] == [
+        (f"forward_slow_1{suffix}", "forward", "slow"),
+        (f"backward_fast_2_0{suffix}", "backward", "fast")]
+    for rec in loaded:
+        for name in ("t", "left_fz", "right_fz", "v", "omega"):
+            np.testing.assert_array_equal(getattr(rec, name), getattr(expected, name))
+    assert [p for p, _ in expand_paths([alone])] == [bare]
+
+
+def test_an_implausible_wrench_names_topic_and_message(tmp_path):
+    fz = [float(k) for k in range(60)]
+    fz[7] = 1e300
+    path = small_bag(tmp_path, "mcap", fz=fz)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(RecordingError, match=r"forward_slow_1: topic '/left_ft/wrench': fz is "
+                           r"1e\+300 in message 7 \(stamp 1700000000\.070000000 s\); expected a "
+                           r"push force within \+-10000 N"):
+            load_recording(path)

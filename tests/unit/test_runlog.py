@@ -18,12 +18,13 @@ from walker.core.record import Cluster
 from walker.errors import WalkerError
 
 pytest.importorskip("rosbags")
-from rosbags.highlevel import AnyReader, AnyReaderError  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
 
 from walker.io.runlog import TOPICS, RunLog, cluster_json, recover_run_log  # noqa: E402
 from walker.learn.recordings import load_recordings  # noqa: E402
 
 T0 = 1000.0  # s: a monotonic-clock-like origin
+WALL_NS = 1_700_000_000_000_000_000  # the wall clock at open, ns since 1970: T0 maps to it
 N_STEPS = 60
 GRIP_N = 4.0
 
@@ -46,7 +47,7 @@ def write_run(directory: Path) -> dict:
     rest = [_wrench(T0 - 1 + 0.01 * i, 0.0, 0.0) for i in range(50)]
     controller.tare(rest, rest)
     written: dict = {"records": [], "odom": [], "cmd": [], "push": []}
-    with RunLog(directory) as log:
+    with RunLog(directory, wall_start_s=WALL_NS / 1e9) as log:
         scan = None
         for k in range(N_STEPS):
             t = T0 + 0.01 * k
@@ -89,20 +90,22 @@ def test_topics_types_counts_and_values(tmp_path):
     assert (bag / "metadata.yaml").is_file() and (bag / "run.mcap").is_file()
     data = read_all(bag)
     types = data.pop("__types__")[0]
-    assert types == TOPICS
+    assert types == {topic: t for topic, t in TOPICS.items() if topic != "/map"}  # no map given
     n_scans = (N_STEPS + 3) // 4
     counts = {topic: len(msgs) for topic, msgs in data.items()}
     assert counts == {
         "/left_ft/wrench": N_STEPS, "/right_ft/wrench": N_STEPS, "/odom": N_STEPS,
         "/scan": n_scans, "/cmd_vel": N_STEPS, "/ground_truth/odom": N_STEPS,
         "/walker/record": N_STEPS, "/walker/state": N_STEPS,
+        "/tf": 2 * N_STEPS,  # odom -> base_link and map -> odom per step
     }
     assert written["counts"] == counts
 
-    # Wrenches: header stamp from stamp_s, bag time = stamp in ns, values and frames.
+    # Wrenches: header stamp from stamp_s on the wall clock of the run (the first stamp at
+    # the wall-clock time of the open), bag time = header stamp, values and frames.
     t_ns, left = data["/left_ft/wrench"][31]
-    assert t_ns == round((T0 + 0.31) * 1e9)
-    assert left.header.stamp.sec == 1000 and left.header.stamp.nanosec == 310_000_000
+    assert t_ns == WALL_NS + 310_000_000
+    assert left.header.stamp.sec == 1_700_000_000 and left.header.stamp.nanosec == 310_000_000
     assert left.header.frame_id == "left_ft"
     assert left.wrench.force.z == pytest.approx(written["push"][31])
     assert (left.wrench.force.x, left.wrench.force.y) == (0.1, GRIP_N)
@@ -132,8 +135,8 @@ def test_topics_types_counts_and_values(tmp_path):
     assert scan.ranges[0] == pytest.approx(5.0)
     assert scan.angle_max == pytest.approx(math.radians(135.0))
     header_ns = scan.header.stamp.sec * 10**9 + scan.header.stamp.nanosec
-    assert header_ns == round((T0 + 0.04 - 0.005) * 1e9)
-    assert t_ns == round((T0 + 0.04) * 1e9)
+    assert header_ns == WALL_NS + 35_000_000
+    assert t_ns == WALL_NS + 40_000_000
 
     # Commands and records agree with what the controller returned.
     for (_, twist), cmd in zip(data["/cmd_vel"], written["cmd"], strict=True):
@@ -228,23 +231,21 @@ os.kill(os.getpid(), signal.SIGKILL)
 """
 
 
-def test_a_killed_writer_leaves_what_it_flushed_recoverable(tmp_path):
+def test_a_killed_writer_leaves_a_bag_of_what_it_flushed(tmp_path):
+    # Was: no metadata.yaml and no footer until recover_run_log; now complete at every flush
+    # (more in test_runlog_crash.py).
     bag = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(bag)], timeout=60)
     assert proc.returncode == -signal.SIGKILL
-    assert not (bag / "metadata.yaml").exists()
-    with pytest.raises(AnyReaderError, match="end magic"):  # no footer: unreadable as is
-        read_all(bag / "run.mcap")
-    assert recover_run_log(bag) == bag
+    assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", "run.mcap"]
     got = [m.linear.x for _, m in read_all(bag)["/cmd_vel"]]
     # Everything up to the last flush (at 1.20 s: the message that triggered it included).
     assert got == pytest.approx([0.01 * k for k in range(21)])
-    assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", "run.mcap"]
-    assert recover_run_log(bag) == bag  # a complete bag is left alone
+    assert recover_run_log(bag).action == "complete"  # nothing to repair
 
 
-def test_recover_refuses_what_is_not_an_unfinished_log(tmp_path):
-    with pytest.raises(WalkerError, match="not an unfinished run log"):
+def test_recover_refuses_what_is_not_a_run_log(tmp_path):
+    with pytest.raises(WalkerError, match="no .mcap file"):
         recover_run_log(tmp_path)
 
 
@@ -258,9 +259,12 @@ def test_bad_stamp_and_write_after_close(tmp_path):
         log.command(1.0, Command(0.0, 0.0))
 
 
-def test_missing_rosbags_says_how_to_install(tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "rosbags.rosbag2", None)
-    with pytest.raises(WalkerError, match=r"writing a run log needs the 'rosbags' package, .*"
-                       r"install it with: pip install 'walker\[ros\]'"):
+@pytest.mark.parametrize("module, package", [("rosbags.typesys", "rosbags"),
+                                             ("mcap.records", "mcap")])
+def test_missing_rosbags_or_mcap_says_how_to_install(tmp_path, monkeypatch, module, package):
+    # rosbags serialises the messages (rosbags.rosbag2 is no longer needed), mcap writes them.
+    monkeypatch.setitem(sys.modules, module, None)
+    with pytest.raises(WalkerError, match=rf"writing a run log needs the '{package}' package, "
+                       r".*install it with: pip install 'walker\[ros\]'"):
         RunLog(tmp_path / "run")
     assert not (tmp_path / "run").exists()

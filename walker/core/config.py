@@ -561,21 +561,31 @@ def load_config(path: str | Path | None = None) -> WalkerConfig:
 
 
 def apply_params(config: WalkerConfig, path: str | Path) -> WalkerConfig:
-    """Apply an admittance parameters file (CONTRACTS.md `params.yaml`) to a configuration."""
+    """Apply an admittance parameters file (CONTRACTS.md `params.yaml`) to a configuration.
+
+    The file must have an `admittance` section. Any other section of the configuration
+    (`grid:`, `limits:` ...) is applied too, each key laid over the current value, as a
+    configuration file would; a key that is not a section is refused.
+    """
     data = read_yaml(path)
     if not isinstance(data, dict) or "admittance" not in data:
         raise ConfigError(f"{path}: expected a mapping with an 'admittance' section")
-    extra = {k: v for k, v in data.items() if k != "admittance"}
-    unknown = [k for k in extra if k not in {f.name for f in dataclasses.fields(WalkerConfig)}]
-    if unknown:
-        raise ConfigError(f"{path}: unknown key {unknown[0]!r} (expected 'admittance')")
-    section = data["admittance"]
-    if not isinstance(section, dict):
-        raise ConfigError(f"{path}: admittance: expected a mapping, got {type(section).__name__}")
-    # Validate the keys and types on their own, then lay them over the current values.
-    given = build_dataclass(AdmittanceConfig, section, f"{path}: admittance")
-    admittance = dataclasses.replace(config.admittance, **{k: getattr(given, k) for k in section})
-    return dataclasses.replace(config, admittance=admittance)
+    sections = {f.name: f for f in dataclasses.fields(WalkerConfig)}
+    hints = typing.get_type_hints(WalkerConfig)
+    changes: dict[str, Any] = {}
+    for key, section in data.items():
+        if key not in sections or not dataclasses.is_dataclass(hints[key]):
+            close = difflib.get_close_matches(str(key), list(sections), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ConfigError(f"{path}: unknown section {key!r}{hint} (a params file holds "
+                              "'admittance' and, optionally, sections of the configuration)")
+        if not isinstance(section, dict):
+            raise ConfigError(f"{path}: {key}: expected a mapping, got {type(section).__name__}")
+        # Validate the keys and types on their own, then lay them over the current values.
+        given = build_dataclass(hints[key], section, f"{path}: {key}")
+        current = getattr(config, key)
+        changes[key] = dataclasses.replace(current, **{k: getattr(given, k) for k in section})
+    return dataclasses.replace(config, **changes)
 
 
 def config_to_dict(config: Any) -> dict[str, Any]:

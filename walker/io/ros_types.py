@@ -28,6 +28,12 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 STRING = "std_msgs/msg/String"
 """Text: the run log's controller record (JSON) and state name."""
 
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+"""Coordinate frame transforms (the run log's `/tf`: odom -> base_link, map -> odom)."""
+
+OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
+"""A static map (the run log's latched `/map`; `walker.world.maps.OccupancyMap`)."""
+
 
 def python_class(type_name: str) -> tuple[str, str]:
     """(module, class) of a type name for a Python import: "geometry_msgs/msg/Twist" gives

@@ -1,10 +1,11 @@
 """Run log: everything a control run saw and decided, as a ROS 2 bag in MCAP storage (SPEC 1).
 
-One `RunLog` is one ROS 2 bag folder (`metadata.yaml` + `<folder>.mcap`), written with the
-pure-Python `rosbags` package (optional: `pip install 'walker[ros]'`, imported when a log is
-opened). The topics are those of CONTRACTS.md "Recordings", so `walker identify`
-(`walker.learn.recordings.load_recordings`), `ros2 bag play` and Foxglove read a run log as
-they read a demonstration:
+One `RunLog` is one ROS 2 bag folder (`metadata.yaml` + `<folder>.mcap`, rosbag2 metadata
+version 9), written by `walker.io.bag_writer` with the official MCAP library (`mcap`) and CDR
+messages serialised by `rosbags` (both optional: `pip install 'walker[ros]'`, imported when a
+log is opened). The topics are those of CONTRACTS.md "Recordings", so `walker identify`
+(`walker.learn.recordings.load_recordings`), `ros2 bag play`, Foxglove and any MCAP reader read
+a run log as they read a demonstration:
 
     topic                 type                              from
     /left_ft/wrench       geometry_msgs/msg/WrenchStamped   `wrenches` (left handle)
@@ -13,26 +14,42 @@ they read a demonstration:
     /scan                 sensor_msgs/msg/LaserScan         `scan` (float32 ranges)
     /cmd_vel              geometry_msgs/msg/Twist           `command`
     /ground_truth/odom    nav_msgs/msg/Odometry             `ground_truth` (simulator only)
+    /tf                   tf2_msgs/msg/TFMessage            odom -> base_link from `odometry`;
+                                                            map -> odom from `ground_truth`
+    /map                  nav_msgs/msg/OccupancyGrid        `map` or `occupancy_map=` (latched)
     /walker/record        std_msgs/msg/String               `record`: one compact JSON object
     /walker/state         std_msgs/msg/String               `record`: the state name
 
-Times: a message's header stamp is the stamp it was given (seconds, in whatever clock the caller
-runs: `time.monotonic()` on the robot, simulated time in the simulator). Its bag (log) time is
-the same stamp in nanoseconds, except that bag time never goes backwards: a message stamped
-before one already written (a lidar scan carries the time it was measured, and is logged after
-newer F/T frames) gets the bag time of the latest message. Messages are written in call order,
-so even a log without its index reads back in order.
+`/map` is offered with transient-local durability (reliable, keep last 1; in the topic's
+`offered_qos_profiles`), so `ros2 bag play` latches it as map_server does. The map -> odom
+transform is the true pose (`ground_truth`) composed with the inverse of the latest wheel
+odometry pose written before it; there is none before the first odometry.
 
-What survives an interruption. `rosbags` writes the MCAP summary (index, statistics) and
-`metadata.yaml` in `close()`; the context manager closes on every exit, an exception included
-(rosbags' own writer would abort and leave no `metadata.yaml`), and the CLI turns Ctrl-C and
-SIGTERM into a normal close. Between closes, messages collect in an MCAP chunk in memory;
-`flush_interval_s` (1 s of bag time by default) closes the chunk and hands it to the operating
-system, so if the process is killed outright (SIGKILL, or the loop's device-side watchdog case) the
-folder keeps an `.mcap` file that ends after the last flushed chunk, with no summary, no footer
-and no `metadata.yaml`. `recover_run_log(folder)` turns it back into a complete bag: it cuts the
-file after its last complete record, closes it with an MCAP footer (no index), reads it back in
-order and rewrites the folder through the normal writer.
+Times. The loop stamps its messages in its own clock (`time.monotonic()` on the robot,
+simulated seconds in the simulator). The log puts them on the wall clock of the run: the first
+stamp it is given becomes the wall-clock time at which the log was opened (`time.time()`, or
+`wall_start_s`), and every stamp keeps its distance from the first:
+
+    header stamp (ns since 1970) = wall_start_ns + round(stamp_s * 1e9) - round(first_stamp_s * 1e9)
+
+computed in integer nanoseconds, so differences of stamps (all `walker identify` uses) are
+those of the loop, exactly. `metadata.yaml`'s `custom_data` keeps `walker.wall_start_ns` and
+`walker.stamp_origin_ns` (the first stamp, loop clock) to map back; the JSON of
+`/walker/record` keeps the loop's own `stamp`. A message's bag (log) time is its header stamp,
+except that bag time never goes backwards: a message stamped before one already written (a
+lidar scan carries the time it was measured, and is logged after newer F/T frames) gets the bag
+time of the latest message. Messages are written in call order.
+
+What survives an interruption. `close()` (the context manager closes on every exit, an
+exception included; the CLI turns Ctrl-C and SIGTERM into a normal close) writes everything.
+Between closes, messages collect in an MCAP chunk in memory; a flush (every `flush_interval_s`
+of bag time, 1 s by default, at `flush()`, and whenever a chunk reaches about 1 MiB) writes it
+and leaves the folder a complete bag, `metadata.yaml` included. A process killed outright
+(SIGKILL, SIGTERM without a handler, the loop's device-side watchdog case) leaves a bag that
+rosbags, `ros2 bag` and MCAP readers read up to its last flush. Only a kill inside a flush can
+leave a file without its closing magic (or a `metadata.yaml` that runs ahead of it), and logs of
+earlier walker versions have no footer at all: `walker log recover DIR`
+(`walker.io.log_recover.recover_run_log`) repairs both, like `ros2 bag reindex`.
 """
 
 from __future__ import annotations
@@ -40,16 +57,28 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import time
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.core.record import Cluster, ControllerRecord
 from walker.errors import WalkerError
-from walker.io.ros_types import LASER_SCAN, ODOMETRY, STRING, TWIST, WRENCH_STAMPED
+from walker.io.bag_writer import QOS_LATCHED, BagTopic, BagWriter, import_mcap
+from walker.io.log_recover import Recovery, recover_run_log  # noqa: F401 - re-exported
+from walker.io.ros_types import (
+    LASER_SCAN,
+    OCCUPANCY_GRID,
+    ODOMETRY,
+    STRING,
+    TF_MESSAGE,
+    TWIST,
+    WRENCH_STAMPED,
+)
 from walker.optional import optional_import
 
 TOPIC_LEFT_WRENCH = "/left_ft/wrench"
@@ -58,6 +87,8 @@ TOPIC_ODOM = "/odom"
 TOPIC_SCAN = "/scan"
 TOPIC_CMD_VEL = "/cmd_vel"
 TOPIC_GROUND_TRUTH = "/ground_truth/odom"
+TOPIC_TF = "/tf"
+TOPIC_MAP = "/map"
 TOPIC_RECORD = "/walker/record"
 TOPIC_STATE = "/walker/state"
 
@@ -68,10 +99,15 @@ TOPICS: dict[str, str] = {
     TOPIC_SCAN: LASER_SCAN,
     TOPIC_CMD_VEL: TWIST,
     TOPIC_GROUND_TRUTH: ODOMETRY,
+    TOPIC_TF: TF_MESSAGE,
+    TOPIC_MAP: OCCUPANCY_GRID,
     TOPIC_RECORD: STRING,
     TOPIC_STATE: STRING,
 }
 """Every topic a run log may hold, with its message type."""
+
+LATCHED_TOPICS = frozenset({TOPIC_MAP})
+"""Topics offered with transient-local durability (`walker.io.bag_writer.QOS_LATCHED`)."""
 
 FRAME_LEFT_FT = "left_ft"
 FRAME_RIGHT_FT = "right_ft"
@@ -83,10 +119,39 @@ FRAME_LASER = "laser"
 _NS = 1_000_000_000
 
 
+class GridMap(Protocol):
+    """What the run log needs of a map: `walker.world.maps.OccupancyMap` is one.
+
+    Attributes:
+        occupied, unknown: bool arrays, shape (height, width); row 0 is the lowest y.
+        resolution_m: cell side, m.
+        origin: pose of the lower-left corner of cell (0, 0) in the map frame.
+    """
+
+    @property
+    def occupied(self) -> NDArray[np.bool_]: ...
+
+    @property
+    def unknown(self) -> NDArray[np.bool_]: ...
+
+    @property
+    def resolution_m(self) -> float: ...
+
+    @property
+    def origin(self) -> Pose2D: ...
+
+
+def _seconds_ns(seconds: float) -> int:
+    """Seconds as integer nanoseconds, whole seconds apart so that large values (wall-clock
+    times) stay exact to the nanosecond."""
+    whole = math.floor(seconds)
+    return int(whole) * _NS + int(round((seconds - whole) * _NS))
+
+
 def _stamp_ns(stamp_s: float) -> int:
     if not (isinstance(stamp_s, (int, float)) and math.isfinite(stamp_s) and stamp_s >= 0):
         raise WalkerError(f"run log: stamps must be finite seconds >= 0, got {stamp_s!r}")
-    return int(round(stamp_s * _NS))
+    return _seconds_ns(stamp_s)
 
 
 def _num(x: float | None) -> float | None:
@@ -173,13 +238,12 @@ def record_json(rec: ControllerRecord, extra: dict[str, Any] | None = None) -> d
     return out
 
 
-def _import_rosbags() -> tuple[Any, Any, Any, Any]:
-    # rosbags is optional: the controller, the simulator and the drivers run without it.
-    rosbag2, typesys = (
-        optional_import(module, package="rosbags", needed_for="writing a run log", extra="ros")
-        for module in ("rosbags.rosbag2", "rosbags.typesys"))
-    return (rosbag2.Writer, rosbag2.WriterError, rosbag2.StoragePlugin,
-            typesys.get_typestore(typesys.Stores.ROS2_HUMBLE))
+def _import_typestore() -> Any:
+    # rosbags is optional: the controller, the simulator and the drivers run without it. Only
+    # its public typestore is used: message classes, CDR serialisation, message definitions.
+    typesys = optional_import("rosbags.typesys", package="rosbags",
+                              needed_for="writing a run log", extra="ros")
+    return typesys.get_typestore(typesys.Stores.ROS2_HUMBLE)
 
 
 def _is_bag_folder(path: Path) -> bool:
@@ -193,116 +257,48 @@ def _is_bag_folder(path: Path) -> bool:
     return True
 
 
-_MCAP_MAGIC = b"\x89MCAP0\r\n"
-_OP_FOOTER = 0x02
-_OP_DATA_END = 0x0F
-
-
-def _complete_records_end(data: bytes) -> int:
-    """Offset just after the last complete top-level MCAP record (opcode u8, length u64)."""
-    pos = len(_MCAP_MAGIC)
-    while pos + 9 <= len(data):
-        length = int.from_bytes(data[pos + 1 : pos + 9], "little")
-        end = pos + 9 + length
-        if end > len(data):
-            break
-        pos = end
-    return pos
-
-
-def recover_run_log(directory: str | Path) -> Path:
-    """Make a run log whose writer never closed (a killed process) readable again.
-
-    The MCAP file is cut after its last complete record and closed with a data-end record and
-    a footer without summary (MCAP allows an unindexed file); its messages are read back in
-    order and written again through the normal writer, which adds the index and
-    `metadata.yaml`. Only what was flushed before the kill is there (`flush_interval_s`). The
-    original folder is replaced only once the new one is complete.
-
-    Args:
-        directory: the run log folder.
-
-    Returns:
-        The folder, now a complete bag.
-
-    Raises:
-        WalkerError: rosbags is missing, the folder is not an unfinished run log, or its file
-            is damaged beyond the last complete record.
-    """
-    folder = Path(directory)
-    Writer, WriterError, plugin, ts = _import_rosbags()
-    from rosbags.highlevel import AnyReader
-
-    mcaps = sorted(folder.glob("*.mcap")) if folder.is_dir() else []
-    if (folder / "metadata.yaml").is_file():
-        return folder  # closed normally: nothing to do
-    if len(mcaps) != 1:
-        raise WalkerError(f"{folder}: not an unfinished run log (expected one .mcap file and "
-                          "no metadata.yaml)")
-    data = mcaps[0].read_bytes()
-    if not data.startswith(_MCAP_MAGIC):
-        raise WalkerError(f"{mcaps[0]}: not an MCAP file")
-    end = _complete_records_end(data)
-    footer = (bytes([_OP_DATA_END]) + (4).to_bytes(8, "little") + bytes(4)
-              + bytes([_OP_FOOTER]) + (20).to_bytes(8, "little") + bytes(20) + _MCAP_MAGIC)
-    work = folder.parent / f".{folder.name}.recovering"
-    if work.exists():
-        shutil.rmtree(work)
-    work.mkdir()
-    try:
-        raw = work / "raw.mcap"
-        raw.write_bytes(data[:end] + footer)
-        rebuilt = work / folder.name
-        with AnyReader([raw]) as reader, Writer(rebuilt, version=9,
-                                                storage_plugin=plugin.MCAP) as writer:
-            conns = {}
-            for conn in reader.connections:
-                if conn.topic not in conns:
-                    conns[conn.topic] = writer.add_connection(conn.topic, conn.msgtype,
-                                                              typestore=ts)
-            for conn, t_ns, payload in reader.messages():
-                writer.write(conns[conn.topic], t_ns, payload)
-        shutil.rmtree(folder)
-        rebuilt.rename(folder)
-    except (WriterError, OSError, ValueError, KeyError) as exc:
-        raise WalkerError(f"{folder}: cannot recover the run log: {exc}") from None
-    except Exception as exc:  # noqa: BLE001 - rosbags reader errors have no common base
-        if type(exc).__module__.startswith("rosbags"):
-            raise WalkerError(f"{folder}: cannot recover the run log: {exc}") from None
-        raise
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
-    return folder
-
-
 class RunLog:
     """Writer of one run log (a ROS 2 bag folder, MCAP storage); see the module docstring.
+
+    Not thread-safe: one thread writes (the loop's log thread); pass the map to the
+    constructor, or call `map` before the run starts or from that thread.
 
     Args:
         directory: the bag folder to create (its parents are created too).
         overwrite: replace an existing folder, which must be a bag folder (or empty); any other
             existing path is refused so that a typo cannot delete unrelated files.
-        flush_interval_s: bag time between flushes of the pending chunk to the file, s; None
-            flushes only at `close()`.
+        flush_interval_s: bag time between flushes, s; None flushes only at `flush()`,
+            `close()` and when a chunk is full.
+        occupancy_map: a static map (e.g. `walker.world.maps.OccupancyMap`) to write to the
+            latched `/map` at the start of the log (stamped `wall_start_s`).
+        wall_start_s: the wall-clock time the first stamp becomes, s since 1970; None: the
+            time at open (`time.time()`). Given, the log does not depend on the wall clock.
 
     Raises:
-        WalkerError: rosbags is missing, the folder exists (without `overwrite`), or it cannot
-            be created.
+        WalkerError: rosbags or mcap is missing, an argument is out of range, the folder
+            exists (without `overwrite`), or it cannot be created.
 
     Example:
-        >>> with RunLog("runs/today") as log:  # doctest: +SKIP
+        >>> with RunLog("runs/today", occupancy_map=world_map) as log:  # doctest: +SKIP
         ...     log.wrenches(t, left, right)
         ...     log.record(controller.step(left, right, scan, odom, dt))
     """
 
     def __init__(self, directory: str | Path, *, overwrite: bool = False,
-                 flush_interval_s: float | None = 1.0) -> None:
+                 flush_interval_s: float | None = 1.0, occupancy_map: GridMap | None = None,
+                 wall_start_s: float | None = None) -> None:
         self.path = Path(directory)
-        Writer, self._writer_error, plugin, self._ts = _import_rosbags()
+        self._ts = _import_typestore()
+        import_mcap()  # fail before touching the folder
         if flush_interval_s is not None and not (math.isfinite(flush_interval_s)
                                                  and flush_interval_s > 0):
             raise WalkerError(f"run log: flush_interval_s must be > 0 or None, "
                               f"got {flush_interval_s!r}")
+        if wall_start_s is not None and not (isinstance(wall_start_s, (int, float))
+                                             and math.isfinite(wall_start_s)
+                                             and wall_start_s >= 0):
+            raise WalkerError(f"run log: wall_start_s must be finite seconds >= 0 since 1970, "
+                              f"got {wall_start_s!r}")
         if self.path.exists() or self.path.is_symlink():
             if not overwrite:
                 raise WalkerError(f"{self.path}: already exists; choose another log folder or "
@@ -311,16 +307,19 @@ class RunLog:
                 raise WalkerError(f"{self.path}: exists and is not a bag folder; refusing to "
                                   "overwrite it")
             shutil.rmtree(self.path)
-        self._writer = Writer(self.path, version=9, storage_plugin=plugin.MCAP)
+        self._wall_ns = time.time_ns() if wall_start_s is None else _seconds_ns(wall_start_s)
         try:
-            self._writer.open()
-        except (self._writer_error, OSError) as exc:
+            self._bag = BagWriter(self.path, library="walker run log",
+                                  custom_data={"walker.wall_start_ns": str(self._wall_ns)})
+        except OSError as exc:
             raise WalkerError(f"{self.path}: cannot create the run log: {exc}") from None
+        self._origin_ns: int | None = None
         self._flush_ns = None if flush_interval_s is None else int(flush_interval_s * _NS)
         self._last_flush_ns: int | None = None
-        self._connections: dict[str, Any] = {}
+        self._channels: dict[str, int] = {}
         self._counts: dict[str, int] = {}
         self._last_ns = 0
+        self._odom_pose: tuple[float, float, float] | None = None
         self._closed = False
         T = self._ts.types
         self._Time = T["builtin_interfaces/msg/Time"]
@@ -337,14 +336,22 @@ class RunLog:
         self._Odometry = T[ODOMETRY]
         self._LaserScan = T[LASER_SCAN]
         self._String = T[STRING]
+        self._Transform = T["geometry_msgs/msg/Transform"]
+        self._TransformStamped = T["geometry_msgs/msg/TransformStamped"]
+        self._TFMessage = T[TF_MESSAGE]
+        self._MapMetaData = T["nav_msgs/msg/MapMetaData"]
+        self._OccupancyGrid = T[OCCUPANCY_GRID]
         # Unknown covariance (all zeros): shared, never mutated.
         self._cov = np.zeros(36, dtype=np.float64)
         self._no_intensities = np.zeros(0, dtype=np.float32)
         self._warm_up()
+        if occupancy_map is not None:
+            self.map(occupancy_map)
+            self.flush()
 
     def _warm_up(self) -> None:
-        """Serialise one message of each type now: rosbags generates its serialisers on first
-        use (tens of ms), which must not happen in the middle of a real-time run."""
+        """Serialise one message of each per-cycle type now: rosbags generates its serialisers
+        on first use (tens of ms), which must not happen in the middle of a real-time run."""
         empty = self._no_intensities
         samples = {
             WRENCH_STAMPED: self._wrench_msg(0, "", Wrench(0.0)),
@@ -355,6 +362,7 @@ class RunLog:
                 ranges=empty, intensities=empty),
             TWIST: self._Twist(linear=self._vec(0, 0, 0), angular=self._vec(0, 0, 0)),
             STRING: self._String(data=""),
+            TF_MESSAGE: self._tf_msg(0, "", "", 0.0, 0.0, 0.0),
         }
         for msgtype, msg in samples.items():
             self._ts.serialize_cdr(msg, msgtype)
@@ -363,41 +371,41 @@ class RunLog:
     @property
     def mcap_path(self) -> Path:
         """The MCAP storage file inside the bag folder."""
-        return self.path / f"{self.path.name}.mcap"
+        return self._bag.mcap_path
 
     @property
     def closed(self) -> bool:
         return self._closed
 
+    @property
+    def wall_start_s(self) -> float:
+        """The wall-clock time the first stamp maps to, s since 1970 (see the module docstring)."""
+        return self._wall_ns / _NS
+
+    @property
+    def stamp_origin_s(self) -> float | None:
+        """The first stamp written (the loop's clock, s); None before the first message."""
+        return None if self._origin_ns is None else self._origin_ns / _NS
+
     def counts(self) -> dict[str, int]:
-        """Messages written so far, per topic."""
+        """Messages written so far (flushed or not), per topic."""
         return dict(self._counts)
 
     def flush(self) -> None:
-        """Hand the messages written so far to the operating system (see the module docstring).
-
-        Uses the rosbags MCAP writer's chunk handling; with a rosbags version that lacks it,
-        the messages stay buffered until `close()`.
-        """
-        storage = getattr(self._writer, "storage", None)
-        chunk = getattr(storage, "chunk", None)
-        close_chunk = getattr(storage, "close_chunk", None)
-        if chunk is None or close_chunk is None:
-            return
-        if getattr(chunk, "msgs", None):
-            close_chunk()
-        bio = getattr(storage, "bio", None)
-        if bio is not None:
-            bio.flush()
+        """Write the messages so far to the file: the folder is then a complete bag."""
+        try:
+            self._bag.flush()
+        except OSError as exc:
+            raise WalkerError(f"{self.path}: cannot write the run log: {exc}") from None
 
     def close(self) -> None:
-        """Write the MCAP summary and `metadata.yaml`; safe to call twice."""
+        """Write what is pending, the MCAP summary and `metadata.yaml`; safe to call twice."""
         if self._closed:
             return
         self._closed = True
         try:
-            self._writer.close()
-        except (self._writer_error, OSError) as exc:
+            self._bag.close()
+        except OSError as exc:
             raise WalkerError(f"{self.path}: cannot finish the run log: {exc}") from None
 
     def __enter__(self) -> RunLog:
@@ -405,35 +413,59 @@ class RunLog:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
-        # Close (not abort) on an exception too: what was written must stay readable.
+        # Close on an exception too: what was written must stay readable.
         self.close()
 
     # ---- writing -----------------------------------------------------------------------------
+    def _epoch_ns(self, stamp_s: float) -> int:
+        """A loop stamp (s) on the log's clock: ns since 1970 (see the module docstring)."""
+        ns = _stamp_ns(stamp_s)
+        if self._origin_ns is None:
+            self._origin_ns = ns
+            self._bag.set_custom_data("walker.stamp_origin_ns", str(ns))
+        epoch = self._wall_ns + ns - self._origin_ns
+        if epoch < 0:
+            raise WalkerError(f"run log: stamp {stamp_s!r} s is {(self._origin_ns - ns) / _NS} s "
+                              "before the first stamp, before 1970 on the log's clock")
+        return epoch
+
     def _write(self, topic: str, stamp_ns: int, msg: Any) -> None:
         if self._closed:
             raise WalkerError(f"{self.path}: run log is closed")
-        conn = self._connections.get(topic)
-        if conn is None:
-            conn = self._writer.add_connection(topic, TOPICS[topic], typestore=self._ts)
-            self._connections[topic] = conn
+        channel = self._channels.get(topic)
+        if channel is None:
+            msgtype = TOPICS[topic]
+            msgdef, _ = self._ts.generate_msgdef(msgtype, ros_version=2)
+            channel = self._bag.add_topic(BagTopic(
+                name=topic, msgtype=msgtype, msgdef=msgdef,
+                type_hash=self._ts.hash_rihs01(msgtype),
+                qos=QOS_LATCHED if topic in LATCHED_TOPICS else ()))
+            self._channels[topic] = channel
             self._counts[topic] = 0
         log_ns = max(stamp_ns, self._last_ns)
         self._last_ns = log_ns
-        self._writer.write(conn, log_ns, self._ts.serialize_cdr(msg, TOPICS[topic]))
+        self._bag.write(channel, log_ns, bytes(self._ts.serialize_cdr(msg, TOPICS[topic])))
         self._counts[topic] += 1
         if self._flush_ns is not None:
             if self._last_flush_ns is None:
                 self._last_flush_ns = log_ns
             elif log_ns - self._last_flush_ns >= self._flush_ns:
-                self.flush()
+                self._bag.flush()
                 self._last_flush_ns = log_ns
 
     def _header(self, stamp_ns: int, frame_id: str) -> Any:
+        return self._Header(stamp=self._time(stamp_ns), frame_id=frame_id)
+
+    def _time(self, stamp_ns: int) -> Any:
         sec, nanosec = divmod(stamp_ns, _NS)
-        return self._Header(stamp=self._Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
+        return self._Time(sec=sec, nanosec=nanosec)
 
     def _vec(self, x: float, y: float, z: float) -> Any:
         return self._Vector3(x=float(x), y=float(y), z=float(z))
+
+    def _quat(self, yaw: float) -> Any:
+        half = 0.5 * yaw
+        return self._Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
 
     def _wrench_msg(self, stamp_ns: int, frame: str, w: Wrench) -> Any:
         f, t = w.force_n, w.torque_nm
@@ -442,44 +474,62 @@ class RunLog:
 
     def _odometry_msg(self, stamp_ns: int, frame: str, x: float, y: float, yaw: float,
                       v: float, omega: float) -> Any:
-        half = 0.5 * yaw
         pose = self._Pose(position=self._Point(x=float(x), y=float(y), z=0.0),
-                          orientation=self._Quaternion(x=0.0, y=0.0, z=math.sin(half),
-                                                       w=math.cos(half)))
+                          orientation=self._quat(yaw))
         twist = self._Twist(linear=self._vec(v, 0.0, 0.0), angular=self._vec(0.0, 0.0, omega))
         return self._Odometry(header=self._header(stamp_ns, frame), child_frame_id=FRAME_BASE,
                               pose=self._PoseCov(pose=pose, covariance=self._cov),
                               twist=self._TwistCov(twist=twist, covariance=self._cov))
 
-    def wrenches(self, stamp_s: float, left: Wrench, right: Wrench) -> None:
-        """Both handle wrenches (sensor frames, N and N·m) at `stamp_s` (s).
+    def _tf_msg(self, stamp_ns: int, parent: str, child: str, x: float, y: float,
+                yaw: float) -> Any:
+        transform = self._Transform(translation=self._vec(x, y, 0.0), rotation=self._quat(yaw))
+        return self._TFMessage(transforms=[self._TransformStamped(
+            header=self._header(stamp_ns, parent), child_frame_id=child, transform=transform)])
 
-        Written to `/left_ft/wrench` and `/right_ft/wrench` with header stamp `stamp_s` and
-        frames `left_ft`, `right_ft`.
+    def wrenches(self, stamp_s: float, left: Wrench, right: Wrench) -> None:
+        """Both handle wrenches (sensor frames, N and N·m) at `stamp_s` (s, loop clock).
+
+        Written to `/left_ft/wrench` and `/right_ft/wrench` with frames `left_ft`, `right_ft`.
         """
-        ns = _stamp_ns(stamp_s)
+        ns = self._epoch_ns(stamp_s)
         self._write(TOPIC_LEFT_WRENCH, ns, self._wrench_msg(ns, FRAME_LEFT_FT, left))
         self._write(TOPIC_RIGHT_WRENCH, ns, self._wrench_msg(ns, FRAME_RIGHT_FT, right))
 
     def odometry(self, odom: Odometry) -> None:
-        """Wheel odometry to `/odom`: pose (x, y, yaw) in frame `odom`, twist in `base_link`
-        (`twist.twist.linear.x` = v in m/s, `twist.twist.angular.z` = omega in rad/s)."""
-        ns = _stamp_ns(odom.stamp_s)
+        """Wheel odometry to `/odom` (pose x, y, yaw in frame `odom`, twist in `base_link`:
+        `twist.twist.linear.x` = v in m/s, `twist.twist.angular.z` = omega in rad/s), and the
+        same pose as the odom -> base_link transform to `/tf`."""
+        ns = self._epoch_ns(odom.stamp_s)
         self._write(TOPIC_ODOM, ns, self._odometry_msg(ns, FRAME_ODOM, odom.x_m, odom.y_m,
                                                        odom.yaw_rad, odom.v_mps,
                                                        odom.omega_radps))
+        self._write(TOPIC_TF, ns, self._tf_msg(ns, FRAME_ODOM, FRAME_BASE, odom.x_m, odom.y_m,
+                                               odom.yaw_rad))
+        self._odom_pose = (float(odom.x_m), float(odom.y_m), float(odom.yaw_rad))
 
     def ground_truth(self, stamp_s: float, pose: Pose2D, v_mps: float,
                      omega_radps: float) -> None:
-        """The simulator's true pose (frame `map`) and velocity to `/ground_truth/odom`."""
-        ns = _stamp_ns(stamp_s)
+        """The simulator's true pose (frame `map`) and velocity to `/ground_truth/odom`, and
+        the map -> odom transform that puts the latest odometry pose on it to `/tf` (none
+        before the first `odometry`)."""
+        ns = self._epoch_ns(stamp_s)
         self._write(TOPIC_GROUND_TRUTH, ns, self._odometry_msg(
             ns, FRAME_MAP, pose.x_m, pose.y_m, pose.yaw_rad, v_mps, omega_radps))
+        if self._odom_pose is not None:
+            # T_map_odom = T_map_base * inverse(T_odom_base), in the plane.
+            ox, oy, oyaw = self._odom_pose
+            yaw = pose.yaw_rad - oyaw
+            c, s = math.cos(yaw), math.sin(yaw)
+            x = pose.x_m - (c * ox - s * oy)
+            y = pose.y_m - (s * ox + c * oy)
+            self._write(TOPIC_TF, ns, self._tf_msg(ns, FRAME_MAP, FRAME_ODOM, x, y,
+                                                   math.atan2(math.sin(yaw), math.cos(yaw))))
 
     def scan(self, scan: LaserScan) -> None:
         """A lidar scan to `/scan` (frame `laser`; ranges and intensities as float32, inf and
         NaN kept)."""
-        ns = _stamp_ns(scan.stamp_s)
+        ns = self._epoch_ns(scan.stamp_s)
         intensities = (self._no_intensities if scan.intensities is None
                        else np.asarray(scan.intensities, dtype=np.float32))
         msg = self._LaserScan(
@@ -493,7 +543,7 @@ class RunLog:
     def command(self, stamp_s: float, cmd: Command) -> None:
         """The velocity command sent to the base to `/cmd_vel` (`linear.x` m/s, `angular.z`
         rad/s); a Twist has no header, so `stamp_s` is its bag time."""
-        ns = _stamp_ns(stamp_s)
+        ns = self._epoch_ns(stamp_s)
         self._write(TOPIC_CMD_VEL, ns, self._Twist(linear=self._vec(cmd.u_mps, 0.0, 0.0),
                                                    angular=self._vec(0.0, 0.0,
                                                                      cmd.omega_radps)))
@@ -501,7 +551,38 @@ class RunLog:
     def record(self, rec: ControllerRecord, extra: dict[str, Any] | None = None) -> None:
         """One controller step to `/walker/record` (compact JSON, see `record_json`) and its
         state name to `/walker/state`, both at the record's stamp."""
-        ns = _stamp_ns(rec.stamp_s)
+        ns = self._epoch_ns(rec.stamp_s)
         text = json.dumps(record_json(rec, extra), separators=(",", ":"), allow_nan=False)
         self._write(TOPIC_RECORD, ns, self._String(data=text))
         self._write(TOPIC_STATE, ns, self._String(data=rec.state))
+
+    def map(self, grid: GridMap, stamp_s: float | None = None) -> None:
+        """A static map to the latched `/map` (`nav_msgs/OccupancyGrid`, frame `map`).
+
+        Cells row-major from cell (0, 0) at `grid.origin` (row 0 the lowest y): 100 occupied,
+        -1 unknown, 0 free; `info.map_load_time` is the header stamp.
+
+        Args:
+            grid: the map (`walker.world.maps.OccupancyMap` or anything with its fields).
+            stamp_s: its stamp in the loop's clock, s; None: the latest bag time (the start
+                of the log, `wall_start_s`, when nothing was written yet).
+        """
+        occupied = np.asarray(grid.occupied, dtype=bool)
+        unknown = np.asarray(grid.unknown, dtype=bool)
+        if occupied.ndim != 2 or unknown.shape != occupied.shape:
+            raise WalkerError(f"run log: a map needs 2-D occupied and unknown arrays of one "
+                              f"shape, got {occupied.shape} and {unknown.shape}")
+        if stamp_s is not None:
+            ns = self._epoch_ns(stamp_s)
+        else:
+            ns = self._last_ns if self._counts else self._wall_ns
+        cells = np.where(occupied, 100, np.where(unknown, -1, 0)).astype(np.int8).ravel()
+        origin = grid.origin
+        info = self._MapMetaData(
+            map_load_time=self._time(ns), resolution=float(grid.resolution_m),
+            width=int(occupied.shape[1]), height=int(occupied.shape[0]),
+            origin=self._Pose(position=self._Point(x=float(origin.x_m), y=float(origin.y_m),
+                                                   z=0.0),
+                              orientation=self._quat(origin.yaw_rad)))
+        self._write(TOPIC_MAP, ns, self._OccupancyGrid(header=self._header(ns, FRAME_MAP),
+                                                       info=info, data=cells))

@@ -23,6 +23,14 @@ The decoupled mass-damper model of SPEC 3 (T-3, T-4), `m du/dt + b_l u = F_h` an
    first and last half windows, where the filter extrapolates a polynomial instead of filtering,
    are left out of the fit (`trim_edges`). Recordings with irregular stamps (more than 1 %
    jitter) are first resampled linearly on a uniform grid at their median period.
+   Gaps: a step in time longer than `gap_periods` (5) median periods, 50 ms at 100 Hz, is a gap
+   (logging paused, a lost stretch of a bag). Up to four missing samples in a row are bridged by
+   that linear resampling, which the 51-sample filter smooths over; a longer hole would put an
+   invented straight line, and its false acceleration, into the fit. So a recording is split at
+   its gaps into stretches that are filtered, differentiated, trimmed and validated separately
+   (nothing is filtered or differentiated across a gap) and then stacked again as one
+   demonstration. A stretch shorter than the filter window is left out, with a note. The bias of
+   step 1 comes from the start of the first stretch and applies to all (one grip per recording).
 4. Equalising lengths (thesis 5.4.1) so every demonstration weighs the same: `interpolate`
    stretches each to the longest (the thesis' choice), `sample` picks evenly spaced samples of
    each down to the shortest. Per movement, the demonstrations of that movement are equalised;
@@ -37,8 +45,8 @@ The decoupled mass-damper model of SPEC 3 (T-3, T-4), `m du/dt + b_l u = F_h` an
    `max_relative_stderr`, or b <= 0 or m <= 0 is refused.
 6. Validation (thesis 5.4.2): the identified model, integrated exactly with a zero-order hold
    (SPEC 3), is driven by the recorded smoothed force/torque from the recorded initial velocity
-   (its S-G estimate) and compared with the recorded velocity: RMSE, NRMSE (by the recorded
-   range) and R^2.
+   (its S-G estimate, again at the start of every stretch between gaps) and compared with the
+   recorded velocity: RMSE, NRMSE (by the recorded range) and R^2.
 
 Linear model from forward, backward, back_forth; angular from turn360_left, turn360_right,
 left_right; L and S curves only validate.
@@ -47,6 +55,8 @@ left_right; L and S curves only validate.
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -57,7 +67,7 @@ from numpy.typing import NDArray
 from scipy.signal import lfilter, savgol_filter
 
 from walker.core.config import WrenchConfig
-from walker.errors import ConfigError, IdentificationError, RecordingError
+from walker.errors import ConfigError, IdentificationError, InputError, RecordingError
 from walker.learn.recordings import MOVEMENTS, Recording
 
 Model = Literal["linear", "angular"]
@@ -97,6 +107,8 @@ class IdentifyOptions:
         trim_edges: leave the first and last half window out of the fit.
         max_condition: largest accepted condition number of the column-normalised design.
         max_relative_stderr: largest accepted standard error of m or b relative to the value.
+        gap_periods: a step in time longer than this many median sample periods is a gap that
+            splits the recording (5: 50 ms at 100 Hz; module docstring, step 3).
     """
 
     window: int = 51
@@ -110,6 +122,7 @@ class IdentifyOptions:
     trim_edges: bool = True
     max_condition: float = 1e3
     max_relative_stderr: float = 0.5
+    gap_periods: float = 5.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.window, int) and self.window >= 3 and self.window % 2 == 1):
@@ -129,6 +142,9 @@ class IdentifyOptions:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
                 raise ConfigError(f"identify.{name} must be a positive number, got {value!r}")
+        if not (isinstance(self.gap_periods, (int, float)) and self.gap_periods > 1):
+            raise ConfigError("identify.gap_periods must be a number > 1 (sample periods), got "
+                              f"{self.gap_periods!r}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -138,6 +154,9 @@ class IdentifyOptions:
 @dataclass(frozen=True, eq=False)
 class PreparedRecording:
     """A recording after bias removal, smoothing and differentiation, on a uniform grid.
+
+    A recording with time gaps is kept as its stretches between the gaps, one after the other
+    in every array (`t` jumps at a gap); `segments` says where each lies.
 
     Attributes:
         recording: the source recording.
@@ -152,7 +171,9 @@ class PreparedRecording:
         v, dv: smoothed speed (m/s) and its S-G derivative (m/s²), shape (n,).
         omega, domega: smoothed yaw rate (rad/s) and its S-G derivative (rad/s²), shape (n,).
         v_recorded, omega_recorded: the recorded velocities on the grid, shape (n,).
-        fit_slice: samples used by the least squares (edges trimmed).
+        segments: the samples of each stretch between time gaps (one slice without gaps).
+        fit_slices: samples used by the least squares, per stretch (edges trimmed).
+        notes: what was done about gaps and what was left out, for the user.
     """
 
     recording: Recording
@@ -169,7 +190,9 @@ class PreparedRecording:
     domega: NDArray[np.float64] = field(repr=False)
     v_recorded: NDArray[np.float64] = field(repr=False)
     omega_recorded: NDArray[np.float64] = field(repr=False)
-    fit_slice: slice
+    segments: tuple[slice, ...]
+    fit_slices: tuple[slice, ...]
+    notes: tuple[str, ...] = ()
 
     @property
     def movement(self) -> str:
@@ -181,38 +204,58 @@ class PreparedRecording:
             cols = (self.v, self.dv, self.force_n)
         else:
             cols = (self.omega, self.domega, self.torque_nm)
-        return np.column_stack(cols)[self.fit_slice]
+        data = np.column_stack(cols)
+        return np.vstack([data[s] for s in self.fit_slices])
 
 
-def prepare_recording(recording: Recording, options: IdentifyOptions | None = None
-                      ) -> PreparedRecording:
-    """Bias removal, Savitzky-Golay smoothing and derivatives of one recording (steps 1-3).
+def split_at_gaps(t: NDArray[np.float64], dt_s: float, gap_periods: float
+                  ) -> list[tuple[int, int]]:
+    """The stretches between time gaps (module docstring, step 3).
 
-    Raises:
-        RecordingError: fewer samples than the filter window.
+    Args:
+        t: strictly increasing times, s, shape (n,).
+        dt_s: the median sample period, s.
+        gap_periods: a step longer than this many periods is a gap.
+
+    Returns:
+        [start, stop) sample ranges covering t in order; one range when there is no gap.
     """
-    opt = options or IdentifyOptions()
-    rec = recording
-    n = rec.n_samples
-    if n < opt.window:
-        raise RecordingError(f"{rec.path}: {n} samples is too short for the filter window of "
-                             f"{opt.window} samples")
-    t = rec.t
+    cuts = (np.flatnonzero(np.diff(t) > gap_periods * dt_s) + 1).tolist()
+    bounds = [0, *cuts, int(t.size)]
+    return list(zip(bounds[:-1], bounds[1:], strict=True))
+
+
+@dataclass(frozen=True, eq=False)
+class _Stretch:
+    """One stretch between gaps on a uniform grid: raw and smoothed rows (left, right, v, w)."""
+
+    t: NDArray[np.float64]
+    raw: NDArray[np.float64]
+    smoothed: NDArray[np.float64]
+    rates: NDArray[np.float64]  # S-G derivative of v and w, rows (dv, dw)
+
+
+def _smooth_stretch(t: NDArray[np.float64], raw: NDArray[np.float64], dt: float,
+                    opt: IdentifyOptions) -> _Stretch | None:
+    """Resample (if jittery) and filter one stretch; None if shorter than the filter window."""
     step = np.diff(t)
-    dt = float(np.median(step))
-    raw = np.vstack([rec.left_fz, rec.right_fz, rec.v, rec.omega])
-    if np.max(np.abs(step - dt)) > _JITTER_TOLERANCE * dt:
+    if step.size and np.max(np.abs(step - dt)) > _JITTER_TOLERANCE * dt:
         grid = t[0] + dt * np.arange(int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1)
         raw = np.vstack([np.interp(grid, t, row) for row in raw])
         t = grid
-        if t.size < opt.window:
-            raise RecordingError(f"{rec.path}: {t.size} samples after resampling is too short for "
-                                 f"the filter window of {opt.window} samples")
-    left, right, v_rec, w_rec = raw
+    if t.size < opt.window:
+        return None
     # One call per derivative order for all channels. The filter is linear and keeps
     # constants, so the bias can be taken off the smoothed forces afterwards.
-    left_s, right_s, v, w = savgol_filter(raw, opt.window, opt.polyorder, delta=dt, axis=1)
-    dv, dw = savgol_filter(raw[2:], opt.window, opt.polyorder, deriv=1, delta=dt, axis=1)
+    smoothed = savgol_filter(raw, opt.window, opt.polyorder, delta=dt, axis=1)
+    rates = savgol_filter(raw[2:], opt.window, opt.polyorder, deriv=1, delta=dt, axis=1)
+    return _Stretch(t, raw, smoothed, rates)
+
+
+def _rest_bias(first: _Stretch, opt: IdentifyOptions) -> tuple[float, float, int]:
+    """(left bias N, right bias N, leading rest samples) from the start of a recording (step 1)."""
+    left, right = first.raw[0], first.raw[1]
+    left_s, right_s, v, w = first.smoothed
     moving = (np.abs(v) > opt.rest_speed_mps) | (np.abs(w) > opt.rest_rate_radps)
     # The push starts before the speed crosses its threshold, so a push force leaving its
     # initial level also ends the rest; otherwise the start of the push is taken for bias.
@@ -224,17 +267,64 @@ def prepare_recording(recording: Recording, options: IdentifyOptions | None = No
     # filter crosses the threshold only once the push is well under way).
     quiet = rest - opt.window // 2 if rest < moving.size else rest
     if quiet >= opt.bias_min_samples:
-        left_bias, right_bias = float(np.mean(left[:quiet])), float(np.mean(right[:quiet]))
-    else:
-        left_bias = right_bias = 0.0
+        return float(np.mean(left[:quiet])), float(np.mean(right[:quiet])), rest
+    return 0.0, 0.0, rest
+
+
+def prepare_recording(recording: Recording, options: IdentifyOptions | None = None
+                      ) -> PreparedRecording:
+    """Bias removal, Savitzky-Golay smoothing and derivatives of one recording (steps 1-3).
+
+    Raises:
+        RecordingError: fewer samples than the filter window (in every stretch between gaps).
+    """
+    opt = options or IdentifyOptions()
+    rec = recording
+    n = rec.n_samples
+    if n < opt.window:
+        raise RecordingError(f"{rec.path}: {n} samples is too short for the filter window of "
+                             f"{opt.window} samples")
+    dt = float(np.median(np.diff(rec.t)))
+    raw = np.vstack([rec.left_fz, rec.right_fz, rec.v, rec.omega])
+    ranges = split_at_gaps(rec.t, dt, opt.gap_periods)
+    stretches: list[_Stretch] = []
+    notes: list[str] = []
+    for a, b in ranges:
+        stretch = _smooth_stretch(rec.t[a:b], raw[:, a:b], dt, opt)
+        if stretch is None:
+            notes.append(f"{rec.path}: {b - a} samples between time gaps (t={rec.t[a]:.6g}.."
+                         f"{rec.t[b - 1]:.6g} s) are fewer than the filter window of "
+                         f"{opt.window}: left out")
+        else:
+            stretches.append(stretch)
+    if len(ranges) > 1:
+        gaps = rec.t[[a for a, _ in ranges[1:]]] - rec.t[[b - 1 for _, b in ranges[:-1]]]
+        notes.insert(0, f"{rec.path}: {len(gaps)} time gap(s) (longest {float(gaps.max()):.6g} "
+                        f"s, more than {opt.gap_periods:g} sample periods): the stretches "
+                        "between them are fitted separately")
+    if not stretches:
+        if len(ranges) == 1:
+            raise RecordingError(f"{rec.path}: {n} samples after resampling is too short for "
+                                 f"the filter window of {opt.window} samples")
+        longest = max(b - a for a, b in ranges)
+        raise RecordingError(f"{rec.path}: no stretch between its {len(ranges) - 1} time gap(s) "
+                             f"is as long as the filter window of {opt.window} samples "
+                             f"(longest: {longest})")
+    left_bias, right_bias, rest = _rest_bias(stretches[0], opt)
+    t = np.concatenate([s.t for s in stretches])
+    raw_rows = np.concatenate([s.raw for s in stretches], axis=1)
+    left_s, right_s, v, w = np.concatenate([s.smoothed for s in stretches], axis=1)
+    dv, dw = np.concatenate([s.rates for s in stretches], axis=1)
     fl, fr = left_s - left_bias, right_s - right_bias
-    force = fl + fr
-    torque = (fr - fl) * opt.handle_offset_m
     h = opt.window // 2 if opt.trim_edges else 0
+    bounds = np.cumsum([0] + [s.t.size for s in stretches]).tolist()
+    segments = tuple(slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True))
     return PreparedRecording(
         recording=rec, dt_s=dt, t=t, left_bias_n=left_bias, right_bias_n=right_bias,
-        rest_samples=rest, force_n=force, torque_nm=torque, v=v, dv=dv, omega=w, domega=dw,
-        v_recorded=v_rec, omega_recorded=w_rec, fit_slice=slice(h, t.size - h),
+        rest_samples=rest, force_n=fl + fr, torque_nm=(fr - fl) * opt.handle_offset_m, v=v,
+        dv=dv, omega=w, domega=dw, v_recorded=raw_rows[2], omega_recorded=raw_rows[3],
+        segments=segments, fit_slices=tuple(slice(s.start + h, s.stop - h) for s in segments),
+        notes=tuple(notes),
     )
 
 
@@ -540,8 +630,11 @@ def validate_recording(
             traces[key] = None
             metrics.update({f"rmse_{key}": None, f"nrmse_{key}": None, f"r2_{key}": None})
             continue
-        trace = simulate_first_order(effort, p.dt_s, fit.mass_or_inertia, fit.damping,
-                                     float(smoothed[0]))
+        # Each stretch between gaps starts again from its own (smoothed) recorded velocity.
+        trace = np.concatenate([
+            simulate_first_order(effort[s], p.dt_s, fit.mass_or_inertia, fit.damping,
+                                 float(smoothed[s][0]))
+            for s in p.segments])
         traces[key] = trace
         rmse, nrmse, r2 = fit_metrics(recorded, trace)
         metrics.update({f"rmse_{key}": rmse, f"nrmse_{key}": nrmse, f"r2_{key}": r2})
@@ -657,7 +750,7 @@ def identify(recordings: Sequence[Recording], options: IdentifyOptions | None = 
             f"{', '.join(present)}")
     per_movement: list[ModelFit] = []
     final: dict[Model, ModelFit | None] = {}
-    notes: list[str] = []
+    notes: list[str] = [note for p in prepared for note in p.notes]
     for model, group in groups.items():
         if not group:
             final[model] = None
@@ -677,15 +770,26 @@ def identify(recordings: Sequence[Recording], options: IdentifyOptions | None = 
     )
 
 
-def write_params(result: IdentificationResult, path: Path | str) -> Path:
+def write_params(result: IdentificationResult, path: Path | str, *, overwrite: bool = False
+                 ) -> Path:
     """Write the stacked estimates as CONTRACTS.md `params.yaml`.
 
     Only identified models are written (a linear-only identification writes `mass_kg` and
     `linear_damping_ns_per_m`); `walker.core.config.apply_params` lays the keys present over the
     current configuration, so the file still applies.
 
+    The file is written beside its target under a temporary name and renamed over it, so a
+    failed write never leaves a half-written params file, and an existing file is either kept
+    whole or replaced whole.
+
+    Args:
+        result: the identification.
+        path: the params file to write.
+        overwrite: replace an existing file (a good params.yaml is never replaced silently).
+
     Raises:
         IdentificationError: nothing was identified.
+        InputError: the file exists and `overwrite` is False.
         ConfigError: the file cannot be written.
     """
     import yaml
@@ -702,19 +806,43 @@ def write_params(result: IdentificationResult, path: Path | str) -> Path:
     n = len(result.validation)
     header = (f"# walker identify (SPEC 4): admittance parameters from {n} recording(s), "
               f"equalize={result.options.equalize}\n")
+    text = header + yaml.safe_dump({"admittance": section}, sort_keys=False)
     p = Path(path)
+    check_params_target(p, overwrite=overwrite)
+    temp: Path | None = None
     try:
-        p.write_text(header + yaml.safe_dump({"admittance": section}, sort_keys=False),
-                     encoding="utf-8")
+        fd, name = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+        temp = Path(name)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        # mkstemp makes the file private; a params file keeps the mode of the one it replaces.
+        os.chmod(temp, p.stat().st_mode & 0o777 if p.exists() else 0o644)
+        os.replace(temp, p)
     except OSError as exc:
+        if temp is not None:
+            temp.unlink(missing_ok=True)
         raise ConfigError(f"{p}: cannot write ({exc.strerror or exc})") from None
     return p
+
+
+def check_params_target(path: Path | str, *, overwrite: bool = False) -> None:
+    """Refuse a params file target that exists (unless `overwrite`) or is a folder.
+
+    Raises:
+        InputError: one line naming the file and how to proceed.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{p}: is a folder; --out needs a file name such as {p / 'params.yaml'}")
+    if p.exists() and not overwrite:
+        raise InputError(f"{p}: already exists; pass --force to overwrite it")
 
 
 __all__ = [
     "ANGULAR_MOVEMENTS", "EQUALIZE_MODES", "LINEAR_MOVEMENTS", "MODEL_MOVEMENTS",
     "VALIDATION_MOVEMENTS", "Equalize", "FirstOrderFit", "IdentificationResult",
     "IdentifyOptions", "Model", "ModelFit", "PreparedRecording", "ValidationRow",
-    "equalize_lengths", "fit_first_order", "fit_model", "fit_metrics", "identify",
-    "prepare_recording", "simulate_first_order", "validate_recording", "write_params",
+    "check_params_target", "equalize_lengths", "fit_first_order", "fit_model", "fit_metrics",
+    "identify", "prepare_recording", "simulate_first_order", "split_at_gaps",
+    "validate_recording", "write_params",
 ]

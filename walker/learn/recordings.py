@@ -4,15 +4,32 @@ Identification (SPEC 4, thesis 3.4 and 5.3, equations T-13..T-19) learns the adm
 parameters from demonstrations of the unmotorised rollator: the push force of each handle sensor
 and the encoder velocity, 100 Hz. This module turns the files of CONTRACTS.md "Recordings" into
 `Recording` objects and refuses, with a message naming the file and the problem, anything that
-would make the fit meaningless (a missing column or topic, NaN or infinite samples, time that does
-not strictly increase, a recording too short for the smoothing window, an unknown movement).
+would make the fit meaningless (a missing column or topic, NaN, infinite or physically impossible
+samples, time that does not strictly increase or is not in seconds, a recording too short for the
+smoothing window, an unknown movement).
+
+Time base. Recordings are 100 Hz (SPEC 4), so the median sample period must lie within
+`SAMPLE_PERIOD_RANGE_S`, 0.1 ms to 0.1 s: a hundred times faster to ten times slower than
+0.01 s, which every sensor walker meets passes (10 Hz odometry to kHz force sensors), while time
+written in milliseconds, microseconds or nanoseconds (a period a thousand times too long or more)
+is refused, naming the period found and the likely unit. The median ignores a few long steps, so a
+recording with gaps (logging paused) passes here; the identification splits it at the gaps
+(`walker.learn.identification`).
+
+Plausible values. A push force beyond 10 kN, a speed beyond 20 m/s or a yaw rate beyond
+50 rad/s (`PLAUSIBLE_LIMITS`) cannot come from a pushed rollator; such a sample (a corrupt cell,
+a sensor glitch, 1e300) is refused by file, line and column before it can overflow the fit.
 
 Formats:
 
 - CSV, one file per demonstration: required columns `t, left_fz, right_fz, v, omega`; any other
   column is kept in `Recording.extras` (numbers as float arrays, text such as `state` as strings).
-- ROS 1 `.bag` files and ROS 2 bag folders (`.db3` or `.mcap` storage, with `metadata.yaml`),
-  read with `rosbags` (optional: `pip install walker[ros]`). Forces come from
+  A UTF-8 byte-order mark (Excel's "CSV UTF-8") is accepted.
+- ROS 1 `.bag` files, ROS 2 bag folders (`.db3` or `.mcap` storage with `metadata.yaml`) and bare
+  `.db3` / `.mcap` files without it, read with `rosbags` >= 0.11 (optional:
+  `pip install walker[ros]`). Only the topics walker needs are decoded, with the standard ROS 2
+  definitions of their three types (the same in every ROS 2 distribution), so other topics
+  (service events of `ros2 bag record --all-services`, custom types) never matter. Forces come from
   `geometry_msgs/msg/WrenchStamped` (`wrench.force.z`), velocity from `nav_msgs/msg/Odometry`
   (`twist.twist.linear.x`, `twist.twist.angular.z`) or from a `sensor_msgs/msg/JointState` of the
   two driven wheels. Header stamps are the time; streams at different rates are aligned on one of
@@ -28,7 +45,8 @@ import csv
 import math
 import re
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -56,6 +74,23 @@ REQUIRED_COLUMNS: tuple[str, ...] = ("t", "left_fz", "right_fz", "v", "omega")
 """CSV columns every recording must have: s, N, N, m/s, rad/s."""
 
 MANIFEST_NAME = "manifest.yaml"
+
+EXPECTED_SAMPLE_PERIOD_S = 0.01
+"""Recordings are 100 Hz (SPEC 4)."""
+
+SAMPLE_PERIOD_RANGE_S: tuple[float, float] = (1e-4, 0.1)
+"""Accepted median sample period, s: 100x faster to 10x slower than 100 Hz (module docstring)."""
+
+PLAUSIBLE_LIMITS: dict[str, tuple[float, str, str]] = {
+    "t": (1e10, "s", "time"),
+    "left_fz": (1e4, "N", "push force"),
+    "right_fz": (1e4, "N", "push force"),
+    "v": (20.0, "m/s", "speed"),
+    "omega": (50.0, "rad/s", "yaw rate"),
+}
+"""Largest magnitude (unit, what) a sample of each required column can have. Far beyond any
+pushed rollator (a person pushes below 1 kN and walks below 2 m/s; 1e10 s still holds Unix
+times), so only corrupt data is refused, and the fit can never overflow."""
 
 _ROS2_STORAGE_SUFFIXES = (".db3", ".mcap")
 _NAME_PATTERN = re.compile(
@@ -85,7 +120,8 @@ class Recording:
         path: the file (or ROS 2 bag folder) it was read from.
         movement: one of `MOVEMENTS`.
         speed: one of `SPEEDS`.
-        t: sample times, s, shape (n,), strictly increasing. CSV times are kept as written; bag
+        t: sample times, s, shape (n,), strictly increasing, median period within
+            `SAMPLE_PERIOD_RANGE_S` (gaps are allowed). CSV times are kept as written; bag
             times are seconds from the first aligned sample.
         left_fz, right_fz: push force of the left and right handle sensor, N, shape (n,), as
             measured (the static bias is removed by the identification, not here).
@@ -181,6 +217,13 @@ def check_samples(
             more = f" and {bad.size - 1} more" if bad.size > 1 else ""
             raise _bad(path, f"{what} {name!r} has a non-finite value ({arr[i]}) at "
                        f"{at(i, name)}{more}")
+    for name, arr in columns.items():
+        if name == "t" or name not in PLAUSIBLE_LIMITS:
+            continue  # time is judged by its steps below, then by its size
+        i = _first_implausible(name, arr)
+        if i is not None:
+            raise _bad(path, f"{what} {name!r} is {arr[i]:.6g} at {at(i, name)}; "
+                       f"{_limit_text(name)}")
     step = np.diff(t)
     bad = np.flatnonzero(step <= 0)
     if bad.size:
@@ -192,6 +235,50 @@ def check_samples(
     if n < max(min_samples, 2):
         raise _bad(path, f"{n} samples is too short for the filter window of "
                    f"{max(min_samples, 2)} samples")
+    check_time_base(path, t, what=what)
+    i = _first_implausible("t", t)
+    if i is not None:
+        raise _bad(path, f"{what} 't' is {t[i]:.6g} at {at(i, 't')}; {_limit_text('t')}")
+
+
+def check_time_base(path: Path | str, t: NDArray[np.float64], *, what: str = "column") -> None:
+    """Refuse a time base that is not seconds at a sensor rate (module docstring, "Time base").
+
+    Args:
+        path: file named in the message.
+        t: strictly increasing sample times, shape (n,), n >= 2.
+        what: how a series is called in the message.
+
+    Raises:
+        RecordingError: the median sample period is outside `SAMPLE_PERIOD_RANGE_S`.
+    """
+    period = float(np.median(np.diff(t)))
+    low, high = SAMPLE_PERIOD_RANGE_S
+    slack = 1e-6  # periods from decimal stamps are off by rounding: 10 Hz may be 0.1000000001
+    if low * (1 - slack) <= period <= high * (1 + slack):
+        return
+    raise _bad(path, f"{what} 't' has a median sample period of {period:.6g}{_unit_guess(period)} "
+               f"where {EXPECTED_SAMPLE_PERIOD_S:g} s (100 Hz) is expected; time must be in "
+               f"seconds, with a period between {low:g} and {high:g} s")
+
+
+def _unit_guess(period: float) -> str:
+    """The likely unit, as " (ms?)", of a period that is 100 Hz in a unit smaller than s."""
+    for unit, factor in (("ms", 1e3), ("us", 1e6), ("ns", 1e9)):
+        if 0.1 <= period / (EXPECTED_SAMPLE_PERIOD_S * factor) <= 10:
+            return f" ({unit}?)"
+    return ""
+
+
+def _first_implausible(name: str, arr: NDArray[np.float64]) -> int | None:
+    """Index of the first sample beyond `PLAUSIBLE_LIMITS[name]`, or None."""
+    bad = np.flatnonzero(np.abs(arr) > PLAUSIBLE_LIMITS[name][0])
+    return int(bad[0]) if bad.size else None
+
+
+def _limit_text(name: str) -> str:
+    limit, unit, kind = PLAUSIBLE_LIMITS[name]
+    return f"expected a {kind} within +-{limit:g} {unit}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -240,13 +327,21 @@ def read_manifest(path: Path) -> dict[Path, ManifestEntry]:
 
 
 def label_from_name(path: Path) -> tuple[str, str] | None:
-    """(movement, speed) from a name `<movement>_<speed>_<n>[.ext]`, or None."""
+    """(movement, speed) from a name `<movement>_<speed>_<n>[.ext]`, or None.
+
+    A ROS 2 storage file named as `ros2 bag record` names it, `<bag>_<k>.mcap` inside the
+    folder `<bag>`, takes the folder's label (its metadata.yaml may be lost).
+    """
     name = path.name
     for suffix in (".csv", ".bag", *_ROS2_STORAGE_SUFFIXES):
         if name.endswith(suffix):
             name = name[: -len(suffix)]
             break
     match = _NAME_PATTERN.match(name)
+    bag = path.parent.name
+    if (match is None and path.suffix.lower() in _ROS2_STORAGE_SUFFIXES and bag
+            and re.fullmatch(rf"{re.escape(bag)}_\d+", name)):
+        match = _NAME_PATTERN.match(bag)
     return (match["movement"], match["speed"]) if match else None
 
 
@@ -315,7 +410,7 @@ def read_csv(
         return fast
     # The careful reader: slower, but it knows the line of every cell for the messages.
     try:
-        with p.open(newline="", encoding="utf-8") as fh:
+        with p.open(newline="", encoding="utf-8-sig") as fh:  # -sig: Excel's byte-order mark
             reader = csv.reader(fh)
             header = next(reader, None)
             if header is None:
@@ -377,7 +472,7 @@ def _read_numeric_csv(path: Path, movement: str, speed: str, min_samples: int
                       ) -> Recording | None:
     """Fast path for the common file (all columns numeric, nothing wrong), else None."""
     try:
-        with path.open(newline="", encoding="utf-8") as fh:
+        with path.open(newline="", encoding="utf-8-sig") as fh:  # -sig: Excel's byte-order mark
             header = [h.strip() for h in next(csv.reader(fh), [])]
             if len(set(header)) != len(header) or not set(REQUIRED_COLUMNS) <= set(header):
                 return None
@@ -482,13 +577,57 @@ class _Stream:
     values: dict[str, NDArray[np.float64]]
 
 
-def _import_rosbags(path: Path) -> tuple[Any, Any, Any]:
+def _require_rosbags(path: Path) -> None:
     # rosbags is optional: a CSV-only user never needs it.
-    highlevel, typesys = (
-        optional_import(module, package="rosbags", needed_for="reading ROS bags", extra="ros",
-                        error=lambda message: _bad(path, message))
-        for module in ("rosbags.highlevel", "rosbags.typesys"))
-    return highlevel.AnyReader, typesys.Stores, typesys.get_typestore
+    optional_import("rosbags.highlevel", package="rosbags", needed_for="reading ROS bags",
+                    extra="ros", error=lambda message: _bad(path, message))
+
+
+@contextmanager
+def _open_bag(path: Path) -> Iterator[tuple[Any, Callable[[bytes, str], Any]]]:
+    """Open a bag: (reader with `topics`, `connections`, `messages()`, deserialize(raw, type)).
+
+    ROS 1 bags embed the definition of every type, so rosbags' AnyReader builds its types from
+    them. A ROS 2 bag (folder, or bare `.db3`/`.mcap` file) is read with the plain rosbag2
+    Reader and decoded with the ROS 2 Humble store: AnyReader would also parse and hash the
+    definitions of every other topic, and fails on some it does not know (service events of
+    `--all-services`, `pkg/srv/Name_Event`), although walker never reads them. The three types
+    walker decodes have the same layout in every ROS 2 distribution.
+    """
+    _require_rosbags(path)
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    if path.suffix.lower() == ".bag":
+        with AnyReader([path]) as reader:
+            yield reader, reader.deserialize
+    else:
+        typestore = get_typestore(Stores.ROS2_HUMBLE)
+        with Reader(path) as reader:
+            yield reader, typestore.deserialize_cdr
+
+
+def _is_service_event(topic: str, msgtype: str | None) -> bool:
+    """A service-event topic of ROS 2 service introspection (`/svc/_service_event`)."""
+    return topic.endswith("/_service_event") or bool(
+        msgtype and re.fullmatch(r"[^/]+/srv/[^/]+_Event", msgtype))
+
+
+def _topic_listing(present: Mapping[str, str | None]) -> str:
+    """The bag's topics for a message: one summary for all service events, which are many."""
+    services = [t for t, msgtype in present.items() if _is_service_event(t, msgtype)]
+    listing = ", ".join(f"{t} ({present[t]})" for t in sorted(present) if t not in services)
+    if services:
+        count = f"{len(services)} service-event topic(s)"
+        listing = f"{listing} and {count}" if listing else count
+    return listing or "none"
+
+
+def _one_line(text: str, limit: int = 300) -> str:
+    """A library's message on one line (parse errors quote whole type definitions)."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
 
 
 def _fmt_ns(ns: int) -> str:
@@ -513,10 +652,11 @@ def read_bag(
     path: Path | str, movement: str, speed: str, *, topics: BagTopics | None = None,
     min_samples: int = 1,
 ) -> Recording:
-    """Read one demonstration from a ROS 1 `.bag` or a ROS 2 bag folder (db3 or mcap storage).
+    """Read one demonstration from a ROS 1 `.bag`, a ROS 2 bag folder or a bare `.db3`/`.mcap`.
 
     Args:
-        path: the `.bag` file or the ROS 2 bag folder (with `metadata.yaml`).
+        path: the `.bag` file, the ROS 2 bag folder (with `metadata.yaml`), or one ROS 2 storage
+            file without it (rosbags >= 0.11).
         movement, speed: its labels.
         topics: topic names and the wheel geometry (see `BagTopics`).
         min_samples: fewest aligned samples accepted (the smoothing window).
@@ -527,12 +667,12 @@ def read_bag(
 
     Raises:
         RecordingError: rosbags missing, unreadable bag, missing topic (the message lists the
-            bag's topics) or wrong message type, NaN/inf values, header stamps not strictly
-            increasing on a topic, streams that do not overlap, too few samples.
+            bag's topics, service events summed up in one count) or wrong message type,
+            NaN/inf or implausible values, header stamps not strictly increasing on a topic,
+            streams that do not overlap, too few samples.
     """
     p = Path(path)
     topics = topics or BagTopics()
-    AnyReader, Stores, get_typestore = _import_rosbags(p)
     velocity_topic = topics.joint_states or topics.odom
     velocity_type = JOINT_STATE if topics.joint_states else ODOMETRY
     roles = {"left": (topics.left_wrench, WRENCH_STAMPED),
@@ -543,18 +683,17 @@ def read_bag(
     values: dict[str, list[tuple[float, ...]]] = {name: [] for name in wanted}
     joint_index: tuple[int, int] | None = None
     try:
-        # Bags without embedded definitions (old ROS 2 recorders) fall back to a known store.
-        with AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        with _open_bag(p) as (reader, deserialize):
             present = {name: info.msgtype for name, info in reader.topics.items()}
             for name, msgtype in roles.values():
                 if name not in present:
-                    listing = ", ".join(f"{t} ({present[t]})" for t in sorted(present)) or "none"
-                    raise _bad(p, f"topic {name!r} not in the bag; its topics: {listing}")
+                    raise _bad(p, f"topic {name!r} not in the bag; its topics: "
+                               f"{_topic_listing(present)}")
                 if present[name] != msgtype:
                     raise _bad(p, f"topic {name!r} is {present[name]}, expected {msgtype}")
             connections = [c for c in reader.connections if c.topic in wanted]
             for connection, _, raw in reader.messages(connections=connections):
-                msg = reader.deserialize(raw, connection.msgtype)
+                msg = deserialize(raw, connection.msgtype)
                 name = connection.topic
                 stamps[name].append(_stamp_ns(msg))
                 if wanted[name] == WRENCH_STAMPED:
@@ -580,7 +719,12 @@ def read_bag(
     except RecordingError:
         raise
     except Exception as exc:  # rosbags raises many types for a broken or foreign file
-        raise _bad(p, f"not a readable ROS bag ({type(exc).__name__}: {exc})") from None
+        hint = ""
+        if p.is_file() and p.suffix.lower() in _ROS2_STORAGE_SUFFIXES:
+            hint = ("; a storage file without its metadata.yaml needs rosbags >= 0.11 "
+                    "(pip install -U rosbags), or pass the bag folder")
+        raise _bad(p, f"not a readable ROS bag ({type(exc).__name__}: "
+                   f"{_one_line(str(exc))}){hint}") from None
 
     streams: dict[str, _Stream] = {}
     for key, (name, msgtype) in roles.items():
@@ -591,7 +735,8 @@ def read_bag(
             cols = {"v": arr[:, 0], "omega": arr[:, 1]}
         else:
             axle = DiffDrive(float(topics.wheel_radius_m or 0), float(topics.track_m or 0))
-            v, omega = axle.twist(arr[:, 0], arr[:, 1])
+            with np.errstate(over="ignore"):  # absurd wheel speeds become inf: reported below
+                v, omega = axle.twist(arr[:, 0], arr[:, 1])
             cols = {"v": v, "omega": omega}
         streams[key] = _Stream(name, np.asarray(stamps[name], dtype=np.int64), cols)
     for s in streams.values():
@@ -636,6 +781,11 @@ def _check_stream(path: Path, stream: _Stream) -> None:
             i = int(bad[0])
             raise _bad(path, f"topic {stream.topic!r}: {key} is {arr[i]} in message {i} "
                        f"(stamp {_fmt_ns(ns[i])} s)")
+        column = "left_fz" if key == "fz" else key  # both handles share one force limit
+        i = _first_implausible(column, arr)
+        if i is not None:
+            raise _bad(path, f"topic {stream.topic!r}: {key} is {arr[i]:.6g} in message {i} "
+                       f"(stamp {_fmt_ns(ns[i])} s); {_limit_text(column)}")
     step = np.diff(ns)
     bad = np.flatnonzero(step <= 0)
     if bad.size:
@@ -651,7 +801,7 @@ def _check_stream(path: Path, stream: _Stream) -> None:
 
 
 def recording_format(path: Path) -> Format:
-    """The reader for a path: "csv", "ros1" (.bag) or "ros2" (bag folder).
+    """The reader for a path: "csv", "ros1" (.bag) or "ros2" (bag folder, .db3 or .mcap file).
 
     Raises:
         RecordingError: not a recording format walker reads.
@@ -665,16 +815,20 @@ def recording_format(path: Path) -> Format:
         return "csv"
     if suffix == ".bag":
         return "ros1"
+    if suffix in _ROS2_STORAGE_SUFFIXES:
+        return "ros2"
     raise _bad(path, f"unsupported recording format {path.suffix or '(no extension)'!r}; expected "
-               ".csv, .bag, or a ROS 2 bag folder (.db3/.mcap with metadata.yaml)")
+               ".csv, .bag, a ROS 2 bag folder, or a .db3/.mcap file")
 
 
 def expand_paths(paths: Iterable[Path | str]) -> list[tuple[Path, RecordingError | None]]:
     """Expand files and folders into recordings, in a stable order, without duplicates.
 
-    A folder with `metadata.yaml` is one ROS 2 bag; any other folder contributes its `.csv` and
-    `.bag` files and the ROS 2 bag folders inside it, recursively (sorted by name). A `.db3` or
-    `.mcap` file (or `metadata.yaml`) stands for the ROS 2 bag folder that holds it.
+    A folder with `metadata.yaml` is one ROS 2 bag; any other folder contributes its `.csv`,
+    `.bag`, `.db3` and `.mcap` files and the ROS 2 bag folders inside it, recursively (sorted by
+    name). A `.db3` or `.mcap` file (or `metadata.yaml`) beside a `metadata.yaml` stands for the
+    bag folder that holds it; without one it is a recording of its own (a bag whose
+    `metadata.yaml` was lost or never copied).
 
     Returns:
         (path, None) for each recording found, (path, error) for a path that is unusable as given
@@ -682,6 +836,7 @@ def expand_paths(paths: Iterable[Path | str]) -> list[tuple[Path, RecordingError
     """
     out: list[tuple[Path, RecordingError | None]] = []
     seen: set[Path] = set()
+    recording_suffixes = (".csv", ".bag", *_ROS2_STORAGE_SUFFIXES)
 
     def add(p: Path, err: RecordingError | None = None) -> None:
         key = p.resolve()
@@ -690,6 +845,7 @@ def expand_paths(paths: Iterable[Path | str]) -> list[tuple[Path, RecordingError
             out.append((p, err))
 
     def walk(folder: Path) -> int:
+        # Only folders without metadata.yaml are walked, so storage files here are bare.
         found = 0
         for child in sorted(folder.iterdir()):
             if child.is_dir():
@@ -698,7 +854,7 @@ def expand_paths(paths: Iterable[Path | str]) -> list[tuple[Path, RecordingError
                     found += 1
                 else:
                     found += walk(child)
-            elif child.suffix.lower() in (".csv", ".bag"):
+            elif child.suffix.lower() in recording_suffixes:
                 add(child)
                 found += 1
         return found
@@ -709,14 +865,11 @@ def expand_paths(paths: Iterable[Path | str]) -> list[tuple[Path, RecordingError
             add(p, _bad(p, "no such file or folder"))
         elif p.is_dir() and not (p / "metadata.yaml").is_file():
             if walk(p) == 0:
-                add(p, _bad(p, "no recordings in this folder (.csv, .bag or ROS 2 bag folders)"))
-        elif p.is_file() and (p.suffix.lower() in _ROS2_STORAGE_SUFFIXES
-                              or p.name == "metadata.yaml"):
-            if (p.parent / "metadata.yaml").is_file():
-                add(p.parent)
-            else:
-                add(p, _bad(p, "a ROS 2 storage file without metadata.yaml beside it; pass the "
-                            "bag folder written by ros2 bag record"))
+                add(p, _bad(p, "no recordings in this folder (.csv, .bag, .db3, .mcap or ROS 2 "
+                            "bag folders)"))
+        elif p.is_file() and (p.parent / "metadata.yaml").is_file() and (
+                p.suffix.lower() in _ROS2_STORAGE_SUFFIXES or p.name == "metadata.yaml"):
+            add(p.parent)
         else:
             add(p)
     return out
@@ -729,7 +882,7 @@ def load_recording(
     """Read one recording of any format with its label (manifest, else file name).
 
     Args:
-        path: a CSV file, a `.bag` file or a ROS 2 bag folder.
+        path: a CSV file, a `.bag` file, a ROS 2 bag folder or a bare `.db3`/`.mcap` file.
         topics: bag topics (ignored for CSV).
         min_samples: fewest samples accepted (the smoothing window).
         manifests: cache shared between calls so each `manifest.yaml` is read once.
