@@ -269,6 +269,9 @@ def run_command(
             # Here, not in the simulation thread: a wrong --map is one line with a
             # suggestion, as in `walker plan`.
             occ_map = load_map(resolve_map(map_name))
+            from walker.sim.rollator_params import RollatorParams, controller_config
+
+            config = controller_config(RollatorParams(), config)  # the simulated robot's facts
             io = SimIO(map_name=map_name, gui=gui, seed=seed, scenario=sc)
             safety = SafetyConfig()
             title = f"walker run: simulator ({sc.name if sc else map_name})"

@@ -46,7 +46,7 @@ from walker.sim.env import (
 )
 from walker.sim.metrics import SafetyMetrics, safety_metrics, sample_periods
 from walker.sim.rollator import GroundTruth
-from walker.sim.rollator_params import RollatorParams
+from walker.sim.rollator_params import RollatorParams, controller_config
 from walker.sim.scenario import Scenario
 from walker.sim.user import HandForces
 from walker.world.maps import OccupancyMap
@@ -248,6 +248,7 @@ def build_sim_loop(env: SimEnv, config: WalkerConfig, seed: int, *, log: Any | N
     configuration and seed send the same commands, bit for bit.
     """
     sc = env.scenario
+    config = controller_config(env.rollator_params or RollatorParams(), config)
     io = SimClockIO(env, seed, fuse_map=sc.fuse_map)
     static = occupied_points(env.occ_map) if sc.fuse_map else None
     controller = Controller(config, static_map_points_m=static)

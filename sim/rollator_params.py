@@ -35,9 +35,11 @@ human's own arm damping that an identification from demonstrations folds in.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 
+from walker.core.config import WalkerConfig
 from walker.errors import ConfigError
 
 Vec3 = tuple[float, float, float]
@@ -86,8 +88,8 @@ class RollatorParams:
         handle_mass_kg: the grip beyond the sensor (its weight is the sensor's static bias).
         grip_length_m, grip_radius_m: the grip cylinder (thesis 5.1.1: 8 cm long, 3 cm thick); it
             runs from the sensor backwards along -x, so its centre is grip_length/2 behind it.
-        lidar_x_m, lidar_y_m, lidar_yaw_rad: lidar mount in the robot frame; must match
-            `GridConfig.lidar_*` of the controller.
+        lidar_x_m, lidar_y_m, lidar_yaw_rad: lidar mount in the robot frame; the controller's
+            `GridConfig.lidar_*` in the simulator (`controller_config`).
         lidar_height_m: height of the scan plane above the floor.
         lidar_mass_kg: UST-20LX with bracket.
         lidar_size_m: collision/visual box of the lidar.
@@ -359,3 +361,25 @@ def passive_dynamics(params: RollatorParams) -> PassiveDynamics:
         coulomb_torque_nm=2 * p.bearing_friction_nm * half_t / r,
         com_x_m=com_x,
     )
+
+
+def controller_config(params: RollatorParams, base: WalkerConfig) -> WalkerConfig:
+    """The controller configuration for this simulated rollator (SPEC 14: one source of truth
+    per robot fact): the handle offset d (T-6) and the lidar mount come from the rollator, and
+    the shield's footprint is widened, if it must be, to enclose the frame and the grips, so
+    the controller never plans with a smaller robot than the one simulated."""
+    (cx, cy, _), (sx, sy, _) = params.frame_center_m, params.frame_size_m
+    grip_rear = params.handle_x_m - params.grip_length_m / 2
+    shield = base.shield
+    shield = dataclasses.replace(
+        shield,
+        footprint_front_m=max(shield.footprint_front_m, cx + sx / 2),
+        footprint_rear_m=min(shield.footprint_rear_m, cx - sx / 2, grip_rear),
+        footprint_half_width_m=max(shield.footprint_half_width_m, abs(cy) + sy / 2,
+                                   params.handle_offset_m + params.post_size_m[1] / 2))
+    return dataclasses.replace(
+        base,
+        wrench=dataclasses.replace(base.wrench, handle_offset_m=params.handle_offset_m),
+        grid=dataclasses.replace(base.grid, lidar_x_m=params.lidar_x_m,
+                                 lidar_y_m=params.lidar_y_m, lidar_yaw_rad=params.lidar_yaw_rad),
+        shield=shield)
