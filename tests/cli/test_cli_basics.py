@@ -90,3 +90,25 @@ def test_ctrl_c_ends_walker_sim_with_the_summary_of_what_ran(tmp_path):
     assert "interrupted at" in err
     d = _strict(out)
     assert d["interrupted"] is True and 0 < d["sim_time_s"] < 30.0
+
+
+def test_tables_fold_values_instead_of_cutting_them(monkeypatch):
+    import io
+
+    from rich.table import Table
+
+    from walker.cli.output import PIPED_WIDTH, TableConsole
+
+    table = Table(title="fit")
+    for name in ("movement", "inertia J (kg·m²)", "damping b_a (N·m·s)", "R²"):
+        table.add_column(name, no_wrap=True)
+    table.add_row("turn360_left", "3.891234567", "6.742345678", "0.987654321")
+    out = io.StringIO()
+    TableConsole(file=out, width=40).print(table)
+    text = out.getvalue()
+    assert "…" not in text
+    body = [ln.split("│")[1:-1] for ln in text.splitlines() if ln.startswith("│")]
+    cells = ["".join(row[i].strip() for row in body) for i in range(4)]
+    assert cells == ["turn360_left", "3.891234567", "6.742345678", "0.987654321"]  # folded
+    monkeypatch.delenv("COLUMNS", raising=False)
+    assert TableConsole(file=io.StringIO()).width == PIPED_WIDTH  # not a terminal
