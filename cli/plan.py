@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -19,7 +19,9 @@ from walker.cli.output import TableConsole, echo_json
 from walker.core.config import load_config
 from walker.core.messages import Pose2D
 from walker.errors import InputError
-from walker.world.plan_cycle import PlanReport, plan_on_map
+
+if TYPE_CHECKING:
+    from walker.world.plan_cycle import PlanReport
 
 
 def parse_pose(text: str) -> Pose2D:
@@ -119,6 +121,8 @@ def plan(
         from walker.viz.plotting import check_plot_path
 
         check_plot_path(plot)
+    from walker.world.plan_cycle import plan_on_map  # the planner: only when planning
+
     report = plan_on_map(map_, parse_pose(pose), u_d, omega_d, load_config(config),
                          allow_unknown=allow_unknown)
     if plot is not None:

@@ -27,14 +27,16 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from walker.cli.output import TableConsole, echo_json
 from walker.core.config import WalkerConfig, apply_params
-from walker.runtime.loop import ControlLoop, LoopResult
 from walker.runtime.loop_config import SafetyConfig
+
+if TYPE_CHECKING:
+    from walker.runtime.loop import ControlLoop, LoopResult
 
 
 def _fmt_ms(stats: Any) -> str:
@@ -326,6 +328,8 @@ def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | No
     if make_loop is not None:
         loop = make_loop(run_log, on_armed)
     else:
+        from walker.runtime.loop import ControlLoop
+
         loop = ControlLoop(io, Controller(config), safety=safety, log=run_log,
                            on_armed=on_armed)
     stop = threading.Event()

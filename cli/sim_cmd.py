@@ -305,6 +305,7 @@ def battery(
 ) -> None:
     """Run scenarios x seeds with randomised users; exit 1 if any run fails."""
     from walker.sim.battery import run_battery
+    from walker.sim.parallel import worker_count
     from walker.sim.scenario import builtin_scenarios, find_scenario
 
     if seeds < 1:
@@ -322,14 +323,19 @@ def battery(
         rows = run_battery(chosen, seeds, jobs, cfg,
                            on_done=lambda _out: progress.advance(task))
     wall = time.perf_counter() - t0
+    n_runs = len(chosen) * seeds
+    rate = n_runs / (wall / 60.0) if wall > 0 else 0.0
+    workers = worker_count(jobs, n_runs)
     ok = all(r.successes == r.runs for r in rows)
     if as_json:
         echo_json({"success": ok, "seeds": seeds, "wall_time_s": wall,
+                   "runs": n_runs, "runs_per_min": rate, "jobs": workers,
                    "scenarios": [r.to_json() for r in rows]})
     else:
         out = TableConsole()
         for table in battery_tables(rows, f"battery: {len(chosen)} scenarios x {seeds} seeds "
-                                          f"({wall:.0f} s wall)"):
+                                          f"({wall:.0f} s wall, {rate:.1f} runs/min "
+                                          f"in {workers} processes)"):
             out.print(table)
         for r in rows:
             for seed, why in r.failures:

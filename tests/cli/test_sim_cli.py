@@ -89,6 +89,8 @@ def test_battery_json_and_table():
     row = d["scenarios"][0]
     assert row["scenario"] == "wall-diagonal" and row["runs"] == 2 and row["success_rate"] == 1.0
     assert row["collisions"] == 0
+    assert d["runs"] == 2 and d["runs_per_min"] == pytest.approx(2 / (d["wall_time_s"] / 60))
+    assert 1 <= d["jobs"] <= 2
 
 
 @pytest.mark.parametrize("args, needle", [

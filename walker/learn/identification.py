@@ -64,7 +64,6 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import lfilter, savgol_filter
 
 from walker.core.config import WrenchConfig
 from walker.errors import ConfigError, IdentificationError, InputError, RecordingError
@@ -247,6 +246,8 @@ def _smooth_stretch(t: NDArray[np.float64], raw: NDArray[np.float64], dt: float,
         return None
     # One call per derivative order for all channels. The filter is linear and keeps
     # constants, so the bias can be taken off the smoothed forces afterwards.
+    from scipy.signal import savgol_filter  # here: importing scipy.signal takes ~0.5 s
+
     smoothed = savgol_filter(raw, opt.window, opt.polyorder, delta=dt, axis=1)
     rates = savgol_filter(raw[2:], opt.window, opt.polyorder, deriv=1, delta=dt, axis=1)
     return _Stretch(t, raw, smoothed, rates)
@@ -556,6 +557,8 @@ def simulate_first_order(
     """
     e = np.asarray(effort, dtype=np.float64)
     a = math.exp(-damping * dt_s / mass_or_inertia)
+    from scipy.signal import lfilter
+
     # x[k+1] = a x[k] + c e[k] is a first-order IIR filter; lfilter runs it in C.
     z = lfilter([(1.0 - a) / damping], [1.0, -a], e)
     x = np.empty_like(e)
