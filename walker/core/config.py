@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import re
 import types
@@ -462,6 +463,13 @@ def _join(where: str, key: str) -> str:
     return f"{where} {key}" if where.endswith(":") else f"{where}.{key}"
 
 
+@functools.lru_cache(maxsize=None)
+def _type_hints(cls: type) -> dict[str, Any]:
+    """The resolved field annotations of a dataclass, once per class (resolving string
+    annotations compiles each of them: most of the time of reading 72 scenarios)."""
+    return typing.get_type_hints(cls)
+
+
 def build_dataclass(cls: type, data: Any, where: str) -> Any:
     """Build dataclass `cls` from a mapping, rejecting unknown keys and wrong types.
 
@@ -474,7 +482,7 @@ def build_dataclass(cls: type, data: Any, where: str) -> Any:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(f"{where.rstrip(':')}: expected a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
@@ -504,8 +512,10 @@ def build_dataclass(cls: type, data: Any, where: str) -> Any:
         raise ConfigError(f"{where.rstrip(':')}: {exc}") from None
 
 
-class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader, reading `1e6` and `2.5E-3` as floats.
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+    """PyYAML's safe loader (libyaml's parser where PyYAML has it: several times faster, and
+    72 shipped scenarios are read for `walker sim --list`), reading `1e6` and `2.5E-3` as
+    floats.
 
     PyYAML follows YAML 1.1, where a float needs a dot (`1.0e6`), so `1e6` would be the string
     "1e6" and a setting written that way refused. YAML 1.2, and every other parser a user
@@ -571,7 +581,7 @@ def apply_params(config: WalkerConfig, path: str | Path) -> WalkerConfig:
     if not isinstance(data, dict) or "admittance" not in data:
         raise ConfigError(f"{path}: expected a mapping with an 'admittance' section")
     sections = {f.name: f for f in dataclasses.fields(WalkerConfig)}
-    hints = typing.get_type_hints(WalkerConfig)
+    hints = _type_hints(WalkerConfig)
     changes: dict[str, Any] = {}
     for key, section in data.items():
         if key not in sections or not dataclasses.is_dataclass(hints[key]):
