@@ -1,47 +1,58 @@
 """Exact lidar ray casting against a world's static box walls, without PyBullet (SPEC 11, 14).
 
 The simulated UST-20LX (`walker.sim.sensors.PlanarLidar`) needs, per scan, the distance along
-each of 1081 rays to the first wall. PyBullet's `rayTestBatch` does it in about 1.6 ms on a
-shipped map (plus one Python tuple per ray) and in 19 ms on a 100 m x 100 m map, since its cost
-grows with the triangles its BVH visits. `WallCaster` gives the same distances from the walls'
-geometry, with numpy, at a cost set by what lies within range of the lidar, not by the map.
+each of 1081 rays to the first wall. PyBullet's `rayTestBatch` takes about 1.6 ms for it on a
+shipped map, plus one Python tuple per ray, and more on big maps. `WallCaster` gives the same
+distances from the walls' geometry with numpy, 5 to 6 times faster on the shipped maps and on
+a dense 100 m x 100 m building (`benchmarks/bench_lidar.py`), at a cost set by the walls within
+range of the lidar, not by the size of the map.
 
 Geometry. `walker.sim.world.SimWorld` builds its walls as boxes: the merged wall rectangles
-(`merge_rectangles`) of the occupancy map, axis-aligned in the map's frame, from the floor
-(z = 0) to `wall_height_m`. A ray is a 3-D half-line from the lidar origin (the lidar frame may
-be tilted, so a ray climbs or sinks); it hits
+(`merge_rectangles`) of the occupancy map, axis-aligned in the map frame, from the floor (z = 0)
+to `wall_height_m`. A ray is a 3-D half-line from the lidar origin (a tilted lidar's rays climb
+or sink, and may pass over or under a wall: the floor does not stop them); it hits
 
-- a vertical face (x = c or y = c in the wall frame) where its horizontal track crosses the face
-  while its height lies within the wall's; and
-- a top or bottom face (z = height or z = 0) where it crosses that plane above a wall's
-  footprint.
+- a vertical face (x = c or y = c in the map frame) where its horizontal track crosses the face
+  while its height lies within the face's; and
+- a top or bottom face (z = height or z = 0) where it crosses that plane over a wall footprint.
 
 Every face of every rectangle counts, internal ones included, so the first crossing is the
-first triangle the wall mesh (`wall_shape="mesh"`) would report, even for a lidar inside a wall
-(the mesh then reports the face it leaves through, not 0). Bullet accepts a triangle hit a
-little outside the triangle (`btTriangleRaycastCallback`'s edge tolerance: 1e-4 of the
-triangle's other side), so faces are widened by `BULLET_EDGE_TOLERANCE` of their own extent;
-that keeps beams that graze a wall corner on the same side of it as Bullet.
+first triangle of the wall mesh (`wall_shape="mesh"`), even for a lidar inside a wall (the mesh
+then reports the face the ray leaves through; the grid caster of `walker.world.raycast` says 0).
 
-Speed. Faces become axis-aligned segments, cut at the lines of a uniform grid of `bucket_m`
-buckets and sorted by bucket, once per world. Per scan:
+Bullet's mesh, to the last band. Bullet accepts a ray hit slightly outside a triangle: by 1e-4
+of the triangle's other side (`btTriangleRaycastCallback`'s edge tolerance; up to 2 mm beyond
+the end of a 20 m face), but only where the ray also passes through the triangle's box in its
+BVH, whose bounds are quantised to 16 bits over the mesh's extent plus 2 m (about 0.3 mm on a
+20 m map), with a 1 mm half-thickness for flat boxes (`btOptimizedBvh`, `btQuantizedBvh`).
+With `mimic_bullet_mesh` the caster applies both rules, so a beam that grazes a wall's end or
+top edge comes out as in PyBullet (the tests compare every beam at random, tilted poses on
+every shipped map). Without it the faces are exact; that suits `wall_shape="boxes"`, whose
+Bullet ray test (a convex cast) is off by up to 6 mm and misses some beams at box corners.
 
-1. the segments in the buckets within range of the lidar are gathered (a few array slices);
+Speed. Every numpy call costs microseconds whatever its size, so a scan makes a fixed, small
+number of them. Faces, widened by the tolerance, become axis-aligned segments, cut at the
+lines of a uniform grid of `bucket_m` buckets and sorted by bucket, once per world. Per scan:
+
+1. the segments in the buckets within range of the lidar are taken (one array slice per bucket
+   row; a single slice when the whole map is within range);
 2. each segment's angular interval seen from the lidar selects, by binary search on the beams'
-   (monotonic) azimuths, the beams whose track crosses it;
+   azimuths (increasing along the fan), the beams whose track crosses it;
 3. every (segment, beam) candidate gets its exact crossing distance, vectorised, and each beam
    keeps its nearest valid one (`numpy.minimum.at`);
 4. beams that climb or sink through a wall's top or bottom plane within range are checked
    against the wall footprints (the same bucket grid).
 
-Beams are first cast against the segments near the lidar (`near_m`); only beams without a hit
-there are cast against the rest of the range, so far walls hidden behind near ones cost little.
-
-Bodies. `WallCaster.bodies` are the bodies the caster accounts for: walls it models, and the
-floor and friction patches, which lidar rays never hit (`RAY_MASK_WALLS`). The lidar falls back
-to `rayTestBatch` whenever the physics client holds any other body (see `PlanarLidar`). Moving
-obstacles (boxes, cylinders) would be added as further segment and circle sets cast the same
-way each scan; there are none today.
+Bodies. `WallCaster.bodies` are the bodies the caster accounts for: the walls it models, and
+the floor and friction patches, which lidar rays never hit (`RAY_MASK_WALLS`); the robot
+carrying the lidar is outside the ray mask too. `from_world` takes them from a `SimWorld`,
+`from_client` from the scene a `SimWorld` publishes in its PyBullet client
+(`walker.sim.world.published_scene`). The lidar falls back to `rayTestBatch` whenever the
+client holds any other body (`PlanarLidar`, caster "auto"). Nothing else is in a simulated world
+today (scenarios add no bodies). Moving obstacles would fit as further shape sets cast the same
+way each scan, from poses read per scan: boxes as four more faces each (their own frame and
+height), cylinders as circles (ray-circle roots), both through the same (shape, beam) candidate
+step; a body of another shape would keep the PyBullet fallback.
 """
 
 from __future__ import annotations
@@ -57,35 +68,37 @@ from numpy.typing import ArrayLike, NDArray
 
 from walker.core.messages import Pose2D
 from walker.errors import ConfigError
-from walker.sim.world import PATCH_RAISE_M
+from walker.sim.world import published_scene
 
 if TYPE_CHECKING:
     from walker.sim.world import SimWorld
 
 BULLET_EDGE_TOLERANCE = 1e-4
-"""Relative widening of each face: Bullet's triangle ray test accepts points up to this
-fraction of the triangle's other side outside an edge (`btTriangleRaycastCallback`)."""
+"""Bullet's triangle ray test accepts points up to this fraction of the triangle's other side
+outside an edge (`btTriangleRaycastCallback::processTriangle`)."""
 
 BUCKET_M = 4.0
 """Side of the buckets that segments are sorted into, m."""
 
-NEAR_M = 6.0
-"""Reach of the first pass, m: most indoor beams end within a room's width."""
-
-_ANGLE_SLACK = 1e-9  # rad: beams this close to a segment's angular interval are tested exactly
-_GEOM_TOLERANCE = 1e-9  # m: recognising boxes among PyBullet's bodies
+_ANGLE_SLACK = 1e-12  # rad, either side of a segment's angular interval
+_TAU = 2.0 * math.pi
+# btQuantizedBvh / btOptimizedBvh constants.
+_BVH_MARGIN = 1.0
+_BVH_SCALE = 65533.0
+_BVH_FLAT_HALF = 0.001  # half-thickness given to a triangle box flatter than 2 mm
+_BT_LARGE_FLOAT = 1e18
+# Columns of the segment rows (`WallCaster._file_segments`).
+_C, _IS_Y, _BAND_LO, _BAND_HI, _FACE = range(5)
 
 
 @dataclass(frozen=True)
-class _Segments:
-    """Axis-aligned wall faces cut at bucket lines, sorted by bucket.
-
-    `rows[k]` = (x0, y0, x1, y1, axis, c, lo, hi): end points, axis 0 for a face x = c spanning
-    y in [lo, hi], axis 1 for y = c spanning x; `starts[b]:starts[b + 1]` are bucket b's rows.
-    """
+class _Buckets:
+    """Rows filed by bucket: `rows[first[b]:first[b + 1]]` are bucket b's; `ends`, if any,
+    the segments' end points as x + iy, shape (m, 2)."""
 
     rows: NDArray[np.float64]
-    starts: NDArray[np.intp]
+    first: tuple[int, ...]
+    ends: NDArray[np.complex128] | None = None
 
 
 class WallCaster:
@@ -93,20 +106,21 @@ class WallCaster:
 
     Args:
         boxes_m: (n, 4) rectangles (x_min, y_min, x_max, y_max) in the wall frame, m.
-        frame: the wall frame in the world (x, y of its origin, m; yaw about z, rad).
+        frame: the wall frame in the world (x, y of its origin, m; yaw about z, rad); for a
+            `SimWorld`, the map origin, which is also the wall mesh's frame.
         z_range_m: (bottom, top) of every box, world z, m.
         bodies: PyBullet body ids the caster accounts for (module docstring).
-        edge_tolerance: relative widening of each face (`BULLET_EDGE_TOLERANCE`).
+        mimic_bullet_mesh: accept hits as Bullet's triangle mesh of these boxes does (module
+            docstring); False: the exact faces.
         bucket_m: bucket side, m.
-        near_m: reach of the first pass, m (0 or less: a single pass).
 
     Raises:
-        ConfigError: on empty or inverted boxes, a bad height range or non-positive bucket.
+        ConfigError: on non-finite or inverted boxes, a bad height range, a bad bucket side.
     """
 
     def __init__(self, boxes_m: ArrayLike, frame: Pose2D, z_range_m: tuple[float, float], *,
-                 bodies: Iterable[int] = (), edge_tolerance: float = BULLET_EDGE_TOLERANCE,
-                 bucket_m: float = BUCKET_M, near_m: float = NEAR_M) -> None:
+                 bodies: Iterable[int] = (), mimic_bullet_mesh: bool = True,
+                 bucket_m: float = BUCKET_M) -> None:
         boxes = np.array(boxes_m, dtype=np.float64).reshape(-1, 4)
         if not np.all(np.isfinite(boxes)):
             raise ConfigError("wall boxes must be finite")
@@ -117,29 +131,54 @@ class WallCaster:
             raise ConfigError(f"wall z range must be finite with bottom < top, got {z_range_m}")
         if not (math.isfinite(bucket_m) and bucket_m > 0):
             raise ConfigError(f"bucket_m must be > 0, got {bucket_m!r}")
-        if not (math.isfinite(edge_tolerance) and edge_tolerance >= 0):
-            raise ConfigError(f"edge_tolerance must be >= 0, got {edge_tolerance!r}")
         self.boxes_m = boxes
         self.frame = frame
         self.z_range_m = (z0, z1)
         self.bodies = frozenset(int(b) for b in bodies)
-        self.near_m = float(near_m)
-        self._cos, self._sin = math.cos(frame.yaw_rad), math.sin(frame.yaw_rad)
-        dz = edge_tolerance * (z1 - z0)
+        self.mimic_bullet_mesh = bool(mimic_bullet_mesh)
+        c, s = math.cos(frame.yaw_rad), math.sin(frame.yaw_rad)
+        self._cos, self._sin = c, s
+        # World direction -> wall frame: x' = c x + s y, y' = -s x + c y.
+        self._to_frame = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        tol = BULLET_EDGE_TOLERANCE if mimic_bullet_mesh else 0.0
+        dz = tol * (z1 - z0)
         self._z_lo, self._z_hi = z0 - dz, z1 + dz
         size = boxes[:, 2:] - boxes[:, :2]
-        grow = edge_tolerance * np.concatenate([-size, size], axis=1)
-        self._footprints = boxes + grow  # the top and bottom faces, widened
+        # Faces widened by the tolerance: a face x = c spanning y gains tol * (its length).
+        grown = boxes + tol * np.concatenate([-size, size], axis=1)
         self._bucket = float(bucket_m)
         if len(boxes):
-            lo = self._footprints[:, :2].min(axis=0) - bucket_m
-            hi = self._footprints[:, 2:].max(axis=0) + bucket_m
+            lo = grown[:, :2].min(axis=0) - bucket_m
+            hi = grown[:, 2:].max(axis=0) + bucket_m
+            self._extent = (float(grown[:, 0].min()), float(grown[:, 1].min()),
+                            float(grown[:, 2].max()), float(grown[:, 3].max()))
         else:
             lo, hi = np.zeros(2), np.full(2, bucket_m)
+            self._extent = (0.0, 0.0, 0.0, 0.0)
         self._grid_lo = lo
-        self._nb = np.maximum(np.ceil((hi - lo) / bucket_m).astype(np.intp), 1)  # (nx, ny)
-        self._segments = self._build_segments(boxes, self._footprints)
-        self._boxes_csr = self._build_box_buckets(self._footprints)
+        nb = np.maximum(np.ceil((hi - lo) / bucket_m).astype(np.intp), 1)
+        self._nx, self._ny = int(nb[0]), int(nb[1])
+        faces = _faces(boxes, grown)
+        self._segments = self._file_segments(faces)
+        self._footprints = self._file_boxes(np.concatenate(
+            [grown, boxes, np.arange(len(boxes), dtype=np.float64)[:, None]], axis=1))
+        self._footprint_first = np.asarray(self._footprints.first, dtype=np.intp)
+        if mimic_bullet_mesh and len(boxes):
+            q_lo, q_scale = _bvh_quantization(
+                np.array([boxes[:, 0].min(), boxes[:, 1].min(), z0]),
+                np.array([boxes[:, 2].max(), boxes[:, 3].max(), z1]))
+            x_face = faces[:, 0] == 0.0
+            c_, ex_lo, ex_hi = faces[:, 1], faces[:, 4], faces[:, 5]
+            lo3 = np.stack([np.where(x_face, c_, ex_lo), np.where(x_face, ex_lo, c_),
+                            np.full(len(faces), z0)], axis=1)
+            hi3 = np.stack([np.where(x_face, c_, ex_hi), np.where(x_face, ex_hi, c_),
+                            np.full(len(faces), z1)], axis=1)
+            self._face_bvh = _bvh_box(lo3, hi3, q_lo, q_scale)
+            flat = np.zeros((len(boxes), 1))
+            self._plane_bvh = tuple(
+                _bvh_box(np.concatenate([boxes[:, :2], flat + z], axis=1),
+                         np.concatenate([boxes[:, 2:], flat + z], axis=1), q_lo, q_scale)
+                for z in (z0, z1))
 
     # -- construction --------------------------------------------------------------------
 
@@ -148,92 +187,83 @@ class WallCaster:
         """The walls of a `SimWorld`, exactly as its mesh or boxes place them.
 
         Args:
-            world: the world (its merged rectangles, map resolution and origin, wall height).
-            **kwargs: `edge_tolerance`, `bucket_m`, `near_m`.
+            world: the world (its merged rectangles, map resolution and origin, wall height,
+                wall shape).
+            **kwargs: `bucket_m`.
         """
-        res = world.occ_map.resolution_m
-        r = np.asarray(world.rectangles, dtype=np.float64).reshape(-1, 4)
-        # The same arithmetic as `walker.sim.world._box_mesh`: corner + size.
-        x0, y0 = r[:, 1] * res, r[:, 0] * res
-        boxes = np.stack([x0, y0, x0 + r[:, 3] * res, y0 + r[:, 2] * res], axis=1)
-        bodies = {world.floor_id, *world.wall_ids, *world.patch_ids}
-        return cls(boxes, world.occ_map.origin, (0.0, world.wall_height_m), bodies=bodies,
-                   **kwargs)  # type: ignore[arg-type]
+        return cls.from_rectangles(
+            world.rectangles, world.occ_map.resolution_m, world.occ_map.origin,
+            world.wall_height_m, bodies=(world.floor_id, *world.patch_ids, *world.wall_ids),
+            mimic_bullet_mesh=world.wall_shape == "mesh", **kwargs)
 
     @classmethod
-    def from_client(cls, client_id: int, ignore: Iterable[int] = (),
+    def from_client(cls, client_id: int, ignore: Iterable[int] = (), *, strict: bool = True,
                     **kwargs: float) -> WallCaster | None:
-        """Recognise the static scene `SimWorld` builds in a PyBullet client.
-
-        Accepted: the floor plane; static boxes lying flat at or below the floor's patch level
-        (friction patches, which rays pass); and the walls: static boxes standing on the
-        floor, or one static triangle mesh of closed boxes (`wall_shape` "boxes" or "mesh"),
-        all turned by one yaw and of one height.
+        """The walls a `SimWorld` published in a PyBullet client (`published_scene`).
 
         Args:
             client_id: PyBullet client.
-            ignore: bodies to leave out (the robot carrying the lidar: rays never hit it).
-            **kwargs: `edge_tolerance`, `bucket_m`, `near_m`.
+            ignore: bodies rays never hit besides the world's own (the robot carrying the
+                lidar, whose links are outside the ray mask).
+            strict: return None if the client holds any other body (an obstacle a test or a
+                scenario added, another robot): only PyBullet's ray test knows those.
+            **kwargs: `bucket_m`.
 
         Returns:
-            The caster, or None if some body is none of the above (the caller then needs
-            PyBullet's own ray test).
+            The caster, or None (no published scene, or another body while `strict`).
         """
-        skip = set(ignore)
-        bodies: set[int] = set()
-        boxes: list[tuple[float, float, float, float, float, float, float]] = []
-        for i in range(p.getNumBodies(physicsClientId=client_id)):
-            body = p.getBodyUniqueId(i, physicsClientId=client_id)
-            if body in skip:
-                continue
-            found = _static_shape(client_id, body)
-            if found is None:
-                return None
-            if found != "floor":
-                boxes.extend(found)
-            bodies.add(body)
-        return cls._from_world_boxes(boxes, bodies, **kwargs)
+        scene = published_scene(client_id)
+        if scene is None:
+            return None
+        if strict:
+            known = set(scene.bodies) | set(ignore)
+            for i in range(p.getNumBodies(physicsClientId=client_id)):
+                if p.getBodyUniqueId(i, physicsClientId=client_id) not in known:
+                    return None
+        return cls.from_rectangles(scene.rectangles, scene.resolution_m, scene.origin,
+                                   scene.wall_height_m, bodies=scene.bodies,
+                                   mimic_bullet_mesh=scene.wall_shape == "mesh", **kwargs)
 
     @classmethod
-    def _from_world_boxes(cls, boxes: list[tuple[float, float, float, float, float, float, float]],
-                          bodies: set[int], **kwargs: float) -> WallCaster | None:
-        """From (cx, cy, hx, hy, yaw, z_min, z_max) world boxes sharing yaw and heights."""
-        if not boxes:
-            return cls(np.empty((0, 4)), Pose2D(0.0, 0.0, 0.0), (0.0, 1.0), bodies=bodies,
-                       **kwargs)  # type: ignore[arg-type]
-        b = np.asarray(boxes, dtype=np.float64)
-        yaw = float(b[0, 4])
-        turn = np.remainder(b[:, 4] - yaw + math.pi / 4, math.pi / 2) - math.pi / 4
-        if np.any(np.abs(turn) > 1e-9) or np.ptp(b[:, 5]) > _GEOM_TOLERANCE \
-                or np.ptp(b[:, 6]) > _GEOM_TOLERANCE:
-            return None
-        # A box turned by a quarter turn relative to the first swaps its extents.
-        quarter = np.remainder(np.round((b[:, 4] - yaw) / (math.pi / 2)), 2).astype(bool)
-        hx = np.where(quarter, b[:, 3], b[:, 2])
-        hy = np.where(quarter, b[:, 2], b[:, 3])
-        c, s = math.cos(yaw), math.sin(yaw)
-        u = c * b[:, 0] + s * b[:, 1]
-        v = -s * b[:, 0] + c * b[:, 1]
-        rects = np.stack([u - hx, v - hy, u + hx, v + hy], axis=1)
-        return cls(rects, Pose2D(0.0, 0.0, yaw), (float(b[0, 5]), float(b[0, 6])),
-                   bodies=bodies, **kwargs)  # type: ignore[arg-type]
+    def from_rectangles(cls, rectangles: ArrayLike, resolution_m: float, origin: Pose2D,
+                        wall_height_m: float, *, bodies: Iterable[int] = (),
+                        mimic_bullet_mesh: bool = True, **kwargs: float) -> WallCaster:
+        """Walls from merged map rectangles (`walker.sim.world.merge_rectangles`).
 
-    def _build_segments(self, boxes: NDArray[np.float64],
-                        grown: NDArray[np.float64]) -> _Segments:
-        b, (nx, ny) = self._bucket, self._nb
+        Args:
+            rectangles: (row0, col0, n_rows, n_cols) per wall, cells, shape (n, 4).
+            resolution_m: cell side, m.
+            origin: the map origin in the world (lower-left corner of cell (0, 0)).
+            wall_height_m: the walls stand on the floor and are this high, m.
+            bodies: PyBullet bodies the caster accounts for.
+            mimic_bullet_mesh: as for the constructor.
+            **kwargs: `bucket_m`.
+        """
+        r = np.asarray(rectangles, dtype=np.float64).reshape(-1, 4)
+        res = float(resolution_m)
+        # The arithmetic of `walker.sim.world._box_mesh` (corner + size): the mesh's vertices.
+        x0, y0 = r[:, 1] * res, r[:, 0] * res
+        boxes = np.stack([x0, y0, x0 + r[:, 3] * res, y0 + r[:, 2] * res], axis=1)
+        return cls(boxes, origin, (0.0, float(wall_height_m)), bodies=bodies,
+                   mimic_bullet_mesh=mimic_bullet_mesh, **kwargs)  # type: ignore[arg-type]
+
+    def _file_segments(self, faces: NDArray[np.float64]) -> _Buckets:
+        """Widened faces (`_faces`) cut at the bucket lines they cross, filed by bucket.
+
+        Rows (stored as columns, shape (5, m)): the face line's coordinate c; 1.0 for a face
+        y = c spanning x (0.0: x = c spanning y); the exact ends of the face where the piece
+        reaches into a tolerance band beyond them (-inf, +inf where it does not); the face's
+        row in `faces`. Both pieces of a cut share the cut point.
+        """
+        b, nx, ny = self._bucket, self._nx, self._ny
         gx, gy = self._grid_lo
-        # Faces: x = x_min and x = x_max span y (axis 0); y = y_min and y = y_max span x.
-        c = np.concatenate([boxes[:, 0], boxes[:, 2], boxes[:, 1], boxes[:, 3]])
-        lo = np.concatenate([grown[:, 1], grown[:, 1], grown[:, 0], grown[:, 0]])
-        hi = np.concatenate([grown[:, 3], grown[:, 3], grown[:, 2], grown[:, 2]])
-        axis = np.repeat([0, 0, 1, 1], len(boxes))
-        # Cut each face at the bucket lines it crosses (both halves share the cut point).
+        axis, c, lo, hi, ex_lo, ex_hi = (faces[:, i] for i in range(6))
         g_along = np.where(axis == 0, gy, gx)
         g_across = np.where(axis == 0, gx, gy)
         k_lo = np.floor((lo - g_along) / b).astype(np.intp)
-        k_hi = np.floor((hi - g_along) / b).astype(np.intp)
+        k_hi = np.maximum(np.ceil((hi - g_along) / b).astype(np.intp) - 1, k_lo)
         counts = k_hi - k_lo + 1
-        rep = np.repeat(np.arange(len(c)), counts)
+        rep = np.repeat(np.arange(len(faces)), counts)
         k = k_lo[rep] + _ramp(counts)
         piece_lo = np.maximum(lo[rep], g_along[rep] + k * b)
         piece_hi = np.minimum(hi[rep], g_along[rep] + (k + 1) * b)
@@ -241,32 +271,32 @@ class WallCaster:
         ax = axis[rep]
         bx = np.clip(np.where(ax == 0, k_across, k), 0, nx - 1)
         by = np.clip(np.where(ax == 0, k, k_across), 0, ny - 1)
-        bucket = by * nx + bx
         cc = c[rep]
-        x0 = np.where(ax == 0, cc, piece_lo)
-        y0 = np.where(ax == 0, piece_lo, cc)
-        x1 = np.where(ax == 0, cc, piece_hi)
-        y1 = np.where(ax == 0, piece_hi, cc)
-        rows = np.stack([x0, y0, x1, y1, ax.astype(np.float64), cc, piece_lo, piece_hi], axis=1)
-        order = np.argsort(bucket, kind="stable")
-        starts = np.searchsorted(bucket[order], np.arange(nx * ny + 1))
-        return _Segments(np.ascontiguousarray(rows[order]), starts.astype(np.intp))
+        band_lo = np.where(piece_lo < ex_lo[rep], ex_lo[rep], -np.inf)
+        band_hi = np.where(piece_hi > ex_hi[rep], ex_hi[rep], np.inf)
+        rows = np.stack([cc, ax, band_lo, band_hi, rep.astype(np.float64)], axis=1)
+        ends = np.stack([np.where(ax == 0, cc, piece_lo) + 1j * np.where(ax == 0, piece_lo, cc),
+                         np.where(ax == 0, cc, piece_hi) + 1j * np.where(ax == 0, piece_hi, cc)],
+                        axis=1)
+        order, first = _order(by * nx + bx, nx * ny)
+        # Column-major: a window's columns are contiguous, so gathers from them are cheap.
+        return _Buckets(np.ascontiguousarray(rows[order].T), first,
+                        np.ascontiguousarray(ends[order]))
 
-    def _build_box_buckets(self, grown: NDArray[np.float64]) -> _Segments:
-        """Footprints listed in every bucket they overlap (rows: x0, y0, x1, y1)."""
-        b, (nx, ny) = self._bucket, self._nb
-        k0 = np.floor((grown[:, :2] - self._grid_lo) / b).astype(np.intp)
-        k1 = np.floor((grown[:, 2:] - self._grid_lo) / b).astype(np.intp)
+    def _file_boxes(self, rows: NDArray[np.float64]) -> _Buckets:
+        """Footprint rows (grown x0, y0, x1, y1, exact x0, y0, x1, y1, box) filed in every
+        bucket their grown footprint overlaps."""
+        b, nx, ny = self._bucket, self._nx, self._ny
+        k0 = np.floor((rows[:, 0:2] - self._grid_lo) / b).astype(np.intp)
+        k1 = np.floor((rows[:, 2:4] - self._grid_lo) / b).astype(np.intp)
         span = k1 - k0 + 1
         counts = span[:, 0] * span[:, 1]
-        rep = np.repeat(np.arange(len(grown)), counts)
+        rep = np.repeat(np.arange(len(rows)), counts)
         j = _ramp(counts)
         bx = np.clip(k0[rep, 0] + j % span[rep, 0], 0, nx - 1)
         by = np.clip(k0[rep, 1] + j // span[rep, 0], 0, ny - 1)
-        bucket = by * nx + bx
-        order = np.argsort(bucket, kind="stable")
-        starts = np.searchsorted(bucket[order], np.arange(nx * ny + 1))
-        return _Segments(np.ascontiguousarray(grown[rep[order]]), starts.astype(np.intp))
+        order, first = _order(by * nx + bx, nx * ny)
+        return _Buckets(np.ascontiguousarray(rows[rep][order]), first)
 
     # -- casting -------------------------------------------------------------------------
 
@@ -277,145 +307,256 @@ class WallCaster:
         Args:
             origin: ray origin, world frame, m, shape (3,).
             directions: unit ray directions, world frame, shape (n, 3), ordered so that their
-                horizontal azimuths increase (a lidar fan, tilted by less than a right angle).
+                horizontal azimuths increase, over less than a full turn (a lidar fan, tilted
+                by less than a right angle).
             range_m: rays end here, m (a face exactly at the end is not hit, as in Bullet).
 
         Returns:
             Distances, m, shape (n,): `inf` where a ray hits nothing within range; or None if
-            the rays are not a fan this caster handles (a ray pointing straight up or down,
-            or azimuths not increasing; the caller should use PyBullet then).
+            the rays are not such a fan (azimuths not increasing, as for a lidar on its side):
+            the caller should use PyBullet then.
         """
         d = np.asarray(directions, dtype=np.float64)
         n = len(d)
+        if n == 0:
+            return np.empty(0)
+        ex, ey = float(origin[0]) - self.frame.x_m, float(origin[1]) - self.frame.y_m
         c, s = self._cos, self._sin
-        ex, ey = origin[0] - self.frame.x_m, origin[1] - self.frame.y_m
-        ox, oy, oz = c * ex + s * ey, -s * ex + c * ey, float(origin[2])
-        hx = c * d[:, 0] + s * d[:, 1]
-        hy = -s * d[:, 0] + c * d[:, 1]
-        hz = d[:, 2]
-        # Azimuths relative to the middle beam, so that a fan under 360 degrees needs no wrap.
-        m = n // 2
-        norm = math.hypot(hx[m], hy[m])
-        if n == 0 or norm < 1e-9 or float(np.min(hx * hx + hy * hy)) < 1e-18:
-            return None if n else np.empty(0)
-        rc, rs = hx[m] / norm, hy[m] / norm
-        az = np.arctan2(rc * hy - rs * hx, rc * hx + rs * hy)
-        if n > 1 and not bool(np.all(az[1:] > az[:-1])):
+        h = self._to_frame @ d.T  # rows hx, hy, hz in the wall frame
+        ray = _Rays(c * ex + s * ey, -s * ex + c * ey, float(origin[2]), h, range_m)
+        mid = complex(float(h[0, n // 2]), float(h[1, n // 2]))
+        if abs(mid) < 1e-9:
             return None
-
-        # Where each ray's height lies within the (widened) face heights: t in (t_in, t_out).
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ta = (self._z_lo - oz) / hz
-            tb = (self._z_hi - oz) / hz
-        flat = hz == 0.0
-        inside_z = self._z_lo <= oz <= self._z_hi
-        t_in = np.where(flat, 0.0 if inside_z else np.inf, np.maximum(np.minimum(ta, tb), 0.0))
-        t_out = np.where(flat, range_m if inside_z else -np.inf,
-                         np.minimum(np.maximum(ta, tb), range_m))
-        h = np.concatenate([hx, hy])
+        # Azimuths relative to the middle beam, in (-pi, pi]: a fan under a full turn then
+        # increases without a wrap.
+        ray.turn = abs(mid) / mid
+        rc, rs = ray.turn.real, -ray.turn.imag
+        az_xy = np.array([[rc, rs], [-rs, rc]]) @ h[:2]
+        az = np.arctan2(az_xy[1], az_xy[0])
+        if n > 1 and not (az[1:] > az[:-1]).all():
+            return None
+        z0, z1 = self.z_range_m
+        hz = h[2]
+        z_lo, z_hi = (ray.oz + range_m * float(hz.min()), ray.oz + range_m * float(hz.max()))
+        # Level: every ray stays strictly within the walls' height over the whole range, so
+        # none passes over or under a face or meets a top or bottom face.
+        ray.level = z0 < min(ray.oz, z_lo) and max(ray.oz, z_hi) < z1
+        if not ray.level:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ta = (self._z_lo - ray.oz) / hz
+                tb = (self._z_hi - ray.oz) / hz
+            inside_z = self._z_lo <= ray.oz <= self._z_hi
+            flat = hz == 0.0
+            ray.t_in = np.where(flat, 0.0 if inside_z else np.inf,
+                                np.maximum(np.minimum(ta, tb), 0.0))
+            ray.t_out = np.where(flat, range_m if inside_z else -np.inf,
+                                 np.minimum(np.maximum(ta, tb), range_m))
         best = np.full(n, np.inf)
-        beams = np.arange(n)
-        frame = (ox, oy, rc, rs)
-        if 0.0 < self.near_m < range_m:
-            self._cast_pass(frame, self.near_m, beams, az, h, t_in, t_out, best)
-            # Any face within near_m of the origin was in the first pass: a beam whose hit
-            # is that close (horizontally) has its final answer.
-            reach = best * np.sqrt(hx * hx + hy * hy)
-            beams = np.flatnonzero(~(reach <= self.near_m))
-        if beams.size:
-            self._cast_pass(frame, range_m, beams, az[beams], h, t_in, t_out, best)
-        self._cast_planes(ox, oy, oz, hx, hy, hz, range_m, best)
+        self._cast_window(ray, az, best)
+        if not ray.level:
+            self._cast_planes(ray, best)
         return best
 
-    def _window(self, ox: float, oy: float, reach: float) -> NDArray[np.float64]:
-        """Segment rows in the buckets that hold any point within `reach` of (ox, oy)."""
-        seg, b, (nx, ny) = self._segments, self._bucket, self._nb
+    def _bucket_spans(self, ox: float, oy: float, reach: float
+                      ) -> dict[int, tuple[int, int]] | None:
+        """For each bucket row that holds a point within `reach` of (ox, oy), the columns
+        (first, last) of its buckets that do (they are adjacent); None for every bucket (the
+        whole map is within reach)."""
+        x0, y0, x1, y1 = self._extent
+        far_x, far_y = max(ox - x0, x1 - ox), max(oy - y0, y1 - oy)
+        if far_x * far_x + far_y * far_y <= reach * reach:
+            return None
+        b, nx = self._bucket, self._nx
         gx, gy = self._grid_lo
-        # One bucket of margin: a face on a bucket line may be filed in either neighbour.
-        bx0 = max(int(math.floor((ox - reach - gx) / b)) - 1, 0)
-        bx1 = min(int(math.floor((ox + reach - gx) / b)) + 1, nx - 1)
-        by0 = max(int(math.floor((oy - reach - gy) / b)) - 1, 0)
-        by1 = min(int(math.floor((oy + reach - gy) / b)) + 1, ny - 1)
-        if bx0 > bx1 or by0 > by1:
-            return seg.rows[:0]
-        st = seg.starts
-        if bx0 == 0 and bx1 == nx - 1:  # whole rows: one slice
-            return seg.rows[st[by0 * nx]:st[by1 * nx + nx]]
-        return np.concatenate([seg.rows[st[r * nx + bx0]:st[r * nx + bx1 + 1]]
-                               for r in range(by0, by1 + 1)])
+        # Buckets are half-open; the slack keeps a point on a bucket line in the window.
+        by0 = max(math.floor((oy - reach - gy) / b - 1e-9), 0)
+        by1 = min(math.floor((oy + reach - gy) / b + 1e-9), self._ny - 1)
+        spans: dict[int, tuple[int, int]] = {}
+        for r in range(by0, by1 + 1):
+            y = gy + r * b
+            dy = max(0.0, y - oy, oy - y - b)
+            if dy > reach:
+                continue
+            half = math.sqrt(reach * reach - dy * dy)
+            bx0 = max(math.floor((ox - half - gx) / b - 1e-9), 0)
+            bx1 = min(math.floor((ox + half - gx) / b + 1e-9), nx - 1)
+            if bx0 <= bx1:
+                spans[r] = (bx0, bx1)
+        return spans
 
-    def _cast_pass(self, frame: tuple[float, float, float, float], reach: float,
-                   beams: NDArray[np.intp], az: NDArray[np.float64], h: NDArray[np.float64],
-                   t_in: NDArray[np.float64], t_out: NDArray[np.float64],
-                   best: NDArray[np.float64]) -> None:
-        """Lower `best` for `beams` (azimuths `az`) by their crossings of nearby faces."""
-        ox, oy, rc, rs = frame
-        rows = self._window(ox, oy, reach)
-        if not len(rows):
-            return
-        n = len(best)
-        vx0, vy0 = rows[:, 0] - ox, rows[:, 1] - oy
-        vx1, vy1 = rows[:, 2] - ox, rows[:, 3] - oy
-        a0 = np.arctan2(rc * vy0 - rs * vx0, rc * vx0 + rs * vy0)
-        a1 = np.arctan2(rc * vy1 - rs * vx1, rc * vx1 + rs * vy1)
-        span = a1 - a0
-        span = np.where(span > math.pi, span - 2 * math.pi,
-                        np.where(span < -math.pi, span + 2 * math.pi, span))
-        start = np.where(span >= 0.0, a0, a1) - _ANGLE_SLACK
-        end = start + np.abs(span) + 2 * _ANGLE_SLACK
-        lo = np.searchsorted(az, start, "left")
-        hi = np.searchsorted(az, end, "right")
-        # An interval past +pi continues from -pi.
-        wrap_hi = np.searchsorted(az, end - 2 * math.pi, "right")
-        counts = np.concatenate([hi - lo, wrap_hi])
-        first = np.concatenate([lo, np.zeros_like(wrap_hi)])
-        total = int(counts.sum())
-        if total == 0:
-            return
-        seg = np.repeat(np.tile(np.arange(len(rows)), 2), counts)
-        beam = beams[np.repeat(first, counts) + _ramp(counts)]
+    def _cuts(self, spans: dict[int, tuple[int, int]]) -> list[tuple[int, int]]:
+        """Segment row ranges [i, j) of the buckets in `spans` (`_bucket_spans`)."""
+        st, nx = self._segments.first, self._nx
+        cuts: list[tuple[int, int]] = []
+        for r, (c0, c1) in spans.items():
+            i, j = st[r * nx + c0], st[r * nx + c1 + 1]
+            if j <= i:
+                continue
+            if cuts and cuts[-1][1] == i:
+                cuts[-1] = (cuts[-1][0], j)
+            else:
+                cuts.append((i, j))
+        return cuts
 
-        axis = rows[:, 4].astype(np.intp)
-        shift = rows[:, 5] - np.where(axis == 0, ox, oy)  # face line relative to the origin
-        along = np.where(axis == 0, oy, ox)  # origin coordinate along the face
-        ax = axis[seg]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = shift[seg] / h[beam + ax * n]
-        q = along[seg] + t * h[beam + (1 - ax) * n]
-        ok = (t > t_in[beam]) & (t < t_out[beam]) & (q >= rows[seg, 6]) & (q <= rows[seg, 7])
-        np.minimum.at(best, beam[ok], t[ok])
+    def _take(self, cuts: list[tuple[int, int]] | None
+              ) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+        """Segment columns (shape (5, k)) and end points (k, 2) of the row ranges `cuts`
+        (None: all)."""
+        seg = self._segments
+        assert seg.ends is not None
+        if cuts is None:
+            return seg.rows, seg.ends
+        if len(cuts) == 1:
+            i, j = cuts[0]
+            return seg.rows[:, i:j], seg.ends[i:j]
+        if not cuts:
+            return seg.rows[:, :0], seg.ends[:0]
+        return (np.concatenate([seg.rows[:, i:j] for i, j in cuts], axis=1),
+                np.concatenate([seg.ends[i:j] for i, j in cuts]))
 
-    def _cast_planes(self, ox: float, oy: float, oz: float, hx: NDArray[np.float64],
-                     hy: NDArray[np.float64], hz: NDArray[np.float64], range_m: float,
+    def _cast_window(self, ray: _Rays, az: NDArray[np.float64],
                      best: NDArray[np.float64]) -> None:
+        """Lower `best` by the rays' first crossings of the faces within range."""
+        spans = self._bucket_spans(ray.ox, ray.oy, ray.range_m)
+        cuts = None if spans is None else self._cuts(spans)
+        self._cast_faces(ray, *self._take(cuts), np.concatenate([az, az + _TAU]), None, best)
+
+    def _cast_faces(self, ray: _Rays, cols: NDArray[np.float64],
+                    seg_ends: NDArray[np.complex128], az2: NDArray[np.float64],
+                    beams: NDArray[np.intp] | None, best: NDArray[np.float64]) -> None:
+        """Lower `best` for `beams` (None: all) by their crossings of the segments `cols`,
+        `seg_ends` (`_take`).
+
+        `az2`: those beams' azimuths (relative to the middle beam, increasing), then the
+        same + 2 pi.
+        """
+        k, n, nb = len(seg_ends), len(best), len(az2) // 2
+        if not k:
+            return
+        # Angular interval of each segment seen from the origin, in az's terms. An interval
+        # wider than pi is the other one, through the back: [a_hi, a_lo + 2 pi], searched
+        # among the azimuths and the azimuths + 2 pi.
+        ang = np.angle((seg_ends - ray.o) * ray.turn)
+        a_lo, a_hi = np.minimum(ang[:, 0], ang[:, 1]), np.maximum(ang[:, 0], ang[:, 1])
+        wrapped = a_hi - a_lo > math.pi
+        any_wrapped = bool(wrapped.any())
+        if any_wrapped:
+            a_lo, a_hi = np.where(wrapped, a_hi, a_lo), np.where(wrapped, a_lo + _TAU, a_hi)
+        i0 = az2.searchsorted(a_lo - _ANGLE_SLACK)
+        counts = az2.searchsorted(a_hi + _ANGLE_SLACK) - i0
+        ends = counts.cumsum()
+        total = int(ends[-1])
+        if not total:
+            return
+        seg = np.repeat(np.arange(k), counts)
+        beam = np.repeat(i0 - ends + counts, counts) + np.arange(total)
+        if any_wrapped:
+            beam[beam >= nb] -= nb
+        if beams is not None:
+            beam = beams[beam]
+        # Crossing of the face line: t = (c - o_axis) / h_axis, axis x for faces x = c.
+        is_y = cols[_IS_Y]
+        off = (is_y * n).astype(np.intp)
+        t = (cols[_C] - ray.ox - is_y * (ray.oy - ray.ox))[seg] / ray.h_flat[beam + off[seg]]
+        if ray.level:
+            ok = (t > 0.0) & (t < ray.range_m)
+        else:
+            ok = (t > ray.t_in[beam]) & (t < ray.t_out[beam])
+        if not self.mimic_bullet_mesh:
+            np.minimum.at(best, beam, np.where(ok, t, np.inf))
+            return
+        # Bullet keeps a crossing in a tolerance band, beyond a face's end or height, only if
+        # the ray also passes through the face's box in its BVH (module docstring). Take the
+        # others first: a band crossing matters only if it comes first (at a wall junction it
+        # lies inside the other wall, behind that wall's face).
+        q = (ray.oy + is_y * (ray.ox - ray.oy))[seg] + t * ray.h_flat[beam + (n - off[seg])]
+        doubt = (q < cols[_BAND_LO][seg]) | (q > cols[_BAND_HI][seg])
+        if not ray.level:
+            z = ray.oz + t * ray.h[2][beam]
+            doubt |= (z < self.z_range_m[0]) | (z > self.z_range_m[1])
+        doubt &= ok
+        np.minimum.at(best, beam, np.where(ok ^ doubt, t, np.inf))
+        cand = np.flatnonzero(doubt)
+        cand = cand[t[cand] < best[beam[cand]]]
+        if cand.size:
+            face = cols[_FACE][seg[cand]].astype(np.intp)
+            cand = cand[_ray_meets_box(ray, beam[cand], self._face_bvh[face])]
+            np.minimum.at(best, beam[cand], t[cand])
+
+    def _cast_planes(self, ray: _Rays, best: NDArray[np.float64]) -> None:
         """Lower `best` where a ray crosses a wall's top or bottom face before its hit."""
-        z0, z1 = self.z_range_m
-        for plane in (z0, z1):
+        hx, hy = ray.h[0], ray.h[1]
+        for k, plane in enumerate(self.z_range_m):
             with np.errstate(divide="ignore", invalid="ignore"):
-                t = (plane - oz) / hz
-            cand = np.flatnonzero((t > 0.0) & (t < np.minimum(best, range_m)))
+                t = (plane - ray.oz) / ray.h[2]
+            cand = np.flatnonzero((t > 0.0) & (t < np.minimum(best, ray.range_m)))
             if not cand.size:
                 continue
             tc = t[cand]
-            inside = self._in_footprint(ox + tc * hx[cand], oy + tc * hy[cand])
-            best[cand[inside]] = tc[inside]
+            x, y = ray.ox + tc * hx[cand], ray.oy + tc * hy[cand]
+            pt, row = self._footprint_pairs(x, y)
+            if self.mimic_bullet_mesh and pt.size:
+                # On a widened footprint but off the exact one: as for the faces' bands.
+                xp, yp = x[pt], y[pt]
+                band = np.flatnonzero((xp < row[:, 4]) | (xp > row[:, 6]) | (yp < row[:, 5])
+                                      | (yp > row[:, 7]))
+                if band.size:
+                    keep = _ray_meets_box(ray, cand[pt[band]],
+                                          self._plane_bvh[k][row[band, 8].astype(np.intp)])
+                    pt = np.delete(pt, band[~keep])
+            best[cand[pt]] = tc[pt]
 
-    def _in_footprint(self, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """Whether wall-frame points lie on a (widened) wall footprint."""
-        csr, b, (nx, ny) = self._boxes_csr, self._bucket, self._nb
+    def _footprint_pairs(self, x: NDArray[np.float64], y: NDArray[np.float64]
+                         ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+        """(point index, footprint row) for every wall-frame point on a widened footprint."""
+        fp, b, nx, ny = self._footprints, self._bucket, self._nx, self._ny
+        first = self._footprint_first
         kx = np.floor((x - self._grid_lo[0]) / b).astype(np.intp)
         ky = np.floor((y - self._grid_lo[1]) / b).astype(np.intp)
-        inside = np.zeros(len(x), dtype=bool)
-        ok = (kx >= 0) & (kx < nx) & (ky >= 0) & (ky < ny)
-        pts = np.flatnonzero(ok)
+        pts = np.flatnonzero((kx >= 0) & (kx < nx) & (ky >= 0) & (ky < ny))
         bucket = ky[pts] * nx + kx[pts]
-        counts = csr.starts[bucket + 1] - csr.starts[bucket]
+        counts = first[bucket + 1] - first[bucket]
         pt = np.repeat(pts, counts)
-        row = np.repeat(csr.starts[bucket], counts) + _ramp(counts)
-        r = csr.rows[row]
-        hit = (x[pt] >= r[:, 0]) & (x[pt] <= r[:, 2]) & (y[pt] >= r[:, 1]) & (y[pt] <= r[:, 3])
-        inside[pt[hit]] = True
-        return inside
+        r = fp.rows[np.repeat(first[bucket], counts) + _ramp(counts)]
+        on = (x[pt] >= r[:, 0]) & (x[pt] <= r[:, 2]) & (y[pt] >= r[:, 1]) & (y[pt] <= r[:, 3])
+        return pt[on], r[on]
+
+
+class _Rays:
+    """One scan's rays in the wall frame: origin (ox, oy, oz) and unit directions, rows
+    (hx, hy, hz) of `h`, shape (3, n)."""
+
+    def __init__(self, ox: float, oy: float, oz: float, h: NDArray[np.float64],
+                 range_m: float) -> None:
+        self.ox, self.oy, self.oz = ox, oy, oz
+        self.o = complex(ox, oy)
+        self.h = h
+        self.h_flat = h[:2].reshape(-1)  # hx then hy
+        self.range_m = range_m
+        self.turn = 1.0 + 0.0j  # rotates the middle beam's horizontal direction onto +x
+        self.level = True
+        # Where each ray's height lies within the (widened) faces: t in (t_in, t_out).
+        self.t_in: NDArray[np.float64] = np.zeros(0)
+        self.t_out: NDArray[np.float64] = np.zeros(0)
+
+
+def _faces(boxes: NDArray[np.float64], grown: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The four vertical faces of every box: rows (axis, c, lo, hi, exact lo, exact hi);
+    axis 0: x = c spanning y, 1: y = c spanning x; lo, hi widened."""
+    c = np.concatenate([boxes[:, 0], boxes[:, 2], boxes[:, 1], boxes[:, 3]])
+    lo = np.concatenate([grown[:, 1], grown[:, 1], grown[:, 0], grown[:, 0]])
+    hi = np.concatenate([grown[:, 3], grown[:, 3], grown[:, 2], grown[:, 2]])
+    ex_lo = np.concatenate([boxes[:, 1], boxes[:, 1], boxes[:, 0], boxes[:, 0]])
+    ex_hi = np.concatenate([boxes[:, 3], boxes[:, 3], boxes[:, 2], boxes[:, 2]])
+    axis = np.repeat([0.0, 0.0, 1.0, 1.0], len(boxes))
+    return np.stack([axis, c, lo, hi, ex_lo, ex_hi], axis=1)
+
+
+def _order(bucket: NDArray[np.intp], n_buckets: int) -> tuple[NDArray[np.intp], tuple[int, ...]]:
+    """Stable order of rows by bucket, and each bucket's first row in that order."""
+    order = np.argsort(bucket, kind="stable")
+    first = np.searchsorted(bucket[order], np.arange(n_buckets + 1))
+    return order, tuple(int(i) for i in first)
 
 
 def _ramp(counts: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -425,60 +566,52 @@ def _ramp(counts: NDArray[np.intp]) -> NDArray[np.intp]:
     return np.arange(total, dtype=np.intp) - np.repeat(ends - counts, counts)
 
 
-def _static_shape(client_id: int, body: int):  # type: ignore[no-untyped-def]
-    """'floor', a list of wall boxes (cx, cy, hx, hy, yaw, z_min, z_max), or None (unknown)."""
-    cid = client_id
-    if p.getNumJoints(body, physicsClientId=cid) != 0:
-        return None
-    if p.getDynamicsInfo(body, -1, physicsClientId=cid)[0] != 0.0:
-        return None  # it can move
-    shapes = p.getCollisionShapeData(body, -1, physicsClientId=cid)
-    if len(shapes) != 1:
-        return None
-    geom, dims, local_pos, local_orn = shapes[0][2], shapes[0][3], shapes[0][5], shapes[0][6]
-    pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
-    pos, orn = p.multiplyTransforms(pos, orn, local_pos, local_orn)
-    roll, pitch, yaw = p.getEulerFromQuaternion(orn)
-    if abs(roll) > 1e-9 or abs(pitch) > 1e-9:
-        return None
-    if geom == p.GEOM_PLANE:
-        return "floor" if abs(pos[2]) <= _GEOM_TOLERANCE else None
-    if geom == p.GEOM_BOX:
-        hx, hy, hz = (0.5 * float(v) for v in dims)
-        bottom, top = pos[2] - hz, pos[2] + hz
-        if top <= PATCH_RAISE_M + _GEOM_TOLERANCE:
-            return "floor"  # a friction patch: part of the floor for the rays
-        if abs(bottom) > _GEOM_TOLERANCE:
-            return None
-        return [(pos[0], pos[1], hx, hy, yaw, 0.0, top)]
-    if geom == p.GEOM_MESH:
-        return _mesh_boxes(cid, body, pos, yaw)
-    return None
+def _quantize(v: NDArray[np.float64], q_lo: NDArray[np.float64], q_scale: NDArray[np.float64],
+              is_max: bool) -> NDArray[np.int64]:
+    """`btQuantizedBvh::quantize`: 16-bit codes, rounded outwards (odd maxima, even minima)."""
+    x = (v - q_lo) * q_scale
+    if is_max:
+        return np.trunc(x + 1.0).astype(np.int64) | 1
+    return np.trunc(x).astype(np.int64) & ~1
 
 
-def _mesh_boxes(cid: int, body: int, pos, yaw: float):  # type: ignore[no-untyped-def]
-    """The closed boxes of a wall mesh (vertices in groups of 8 corners), or None."""
-    try:
-        _, verts = p.getMeshData(body, -1, physicsClientId=cid)
-    except p.error:
-        return None
-    v = np.asarray(verts, dtype=np.float64)
-    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0 or len(v) % 8:
-        return None
-    g = v.reshape(-1, 8, 3)
-    lo, hi = g.min(axis=1), g.max(axis=1)
-    # Every vertex of a group must be a corner of the group's bounding box.
-    corner = (np.isclose(g, lo[:, None, :], rtol=0, atol=_GEOM_TOLERANCE)
-              | np.isclose(g, hi[:, None, :], rtol=0, atol=_GEOM_TOLERANCE))
-    if not corner.all() or np.ptp(lo[:, 2]) > _GEOM_TOLERANCE or np.ptp(hi[:, 2]) > _GEOM_TOLERANCE:
-        return None
-    if abs(lo[0, 2] + pos[2]) > _GEOM_TOLERANCE:
-        return None
-    c, s = math.cos(yaw), math.sin(yaw)
-    centre = 0.5 * (lo + hi)
-    half = 0.5 * (hi - lo)
-    cx = pos[0] + c * centre[:, 0] - s * centre[:, 1]
-    cy = pos[1] + s * centre[:, 0] + c * centre[:, 1]
-    top = float(hi[0, 2] + pos[2])
-    return [(float(x), float(y), float(a), float(b_), yaw, 0.0, top)
-            for x, y, a, b_ in zip(cx, cy, half[:, 0], half[:, 1], strict=True)]
+def _bvh_quantization(lo: NDArray[np.float64], hi: NDArray[np.float64]
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """`btQuantizedBvh::setQuantizationValues` for a mesh spanning [lo, hi]: (min, scale)."""
+    clamp = _BVH_MARGIN
+    q_lo, q_hi = lo - clamp, hi + clamp
+    scale = _BVH_SCALE / (q_hi - q_lo)
+    v = _quantize(q_lo, q_lo, scale, False) / scale + q_lo
+    q_lo = np.minimum(q_lo, v - clamp)
+    scale = _BVH_SCALE / (q_hi - q_lo)
+    v = _quantize(q_hi, q_lo, scale, True) / scale + q_lo
+    q_hi = np.maximum(q_hi, v + clamp)
+    return q_lo, _BVH_SCALE / (q_hi - q_lo)
+
+
+def _bvh_box(lo: NDArray[np.float64], hi: NDArray[np.float64], q_lo: NDArray[np.float64],
+             q_scale: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The bounds Bullet's BVH keeps for triangles spanning [lo, hi] (rows (n, 3)): flat
+    boxes thickened, quantised outwards, back to metres; rows (n, 6) = min, max."""
+    lo, hi = lo.copy(), hi.copy()
+    flat = hi - lo < 2 * _BVH_FLAT_HALF
+    lo[flat] -= _BVH_FLAT_HALF
+    hi[flat] += _BVH_FLAT_HALF
+    b_lo = _quantize(lo, q_lo, q_scale, False) / q_scale + q_lo
+    b_hi = _quantize(hi, q_lo, q_scale, True) / q_scale + q_lo
+    return np.concatenate([b_lo, b_hi], axis=1)
+
+
+def _ray_meets_box(ray: _Rays, beam: NDArray[np.intp], box: NDArray[np.float64]
+                   ) -> NDArray[np.bool_]:
+    """`btRayAabb2`: whether each ray segment (0, range) passes through its box, rows
+    (min x, y, z, max x, y, z)."""
+    d = ray.h[:, beam].T
+    inv = np.full(d.shape, _BT_LARGE_FLOAT)
+    np.divide(1.0, d, out=inv, where=d != 0.0)
+    o = np.array([ray.ox, ray.oy, ray.oz])
+    ta = (box[:, :3] - o) * inv
+    tb = (box[:, 3:] - o) * inv
+    t0 = np.minimum(ta, tb).max(axis=1)
+    t1 = np.maximum(ta, tb).min(axis=1)
+    return (t0 <= t1) & (t0 < ray.range_m) & (t1 > 0.0)

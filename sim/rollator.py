@@ -44,6 +44,7 @@ from walker.core.kinematics import DiffDrive
 from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.errors import InputError, SimulationError
 from walker.sim.engine import RateTimer, SimEngine
+from walker.sim.lidar_caster import WallCaster
 from walker.sim.rollator_params import RollatorParams
 from walker.sim.rollator_urdf import JOINT_NAMES, urdf_file
 from walker.sim.scenario import LidarFault
@@ -219,7 +220,7 @@ class SimRollator:
         self.odometry = WheelOdometry(cid, body, (self._wheels[0], self._wheels[1]),
                                       self.kinematics, cfg, streams[1])
         self.lidar = PlanarLidar(cid, body, self._joint["lidar"], cfg.lidar, cfg.lidar_threads,
-                                 streams[2], lidar_faults)
+                                 streams[2], lidar_faults, walls=WallCaster.from_world(world))
         self._ft_hook = self.ft.needs_step_hook
         self._ft_timer = RateTimer(cfg.ft_rate_hz, engine.time_s)
         self._odom_timer = RateTimer(cfg.odometry_rate_hz, engine.time_s)

@@ -48,6 +48,7 @@ from walker.core.config import LidarConfig
 from walker.core.kinematics import DiffDrive
 from walker.core.messages import LaserScan, Odometry, Pose2D, Wrench
 from walker.errors import ConfigError
+from walker.sim.lidar_caster import WallCaster
 from walker.sim.scenario import LidarFault
 from walker.sim.world import RAY_MASK_WALLS
 from walker.world.beam_model import reported_ranges
@@ -56,6 +57,7 @@ Vec3 = tuple[float, float, float]
 _OBJECT = operator.itemgetter(0)
 _FRACTION = operator.itemgetter(2)
 FtSource = Literal["newton_euler", "reaction"]
+LidarCaster = Literal["auto", "walls", "bullet"]
 Side = Literal["left", "right"]
 
 SENSOR_FROM_HANDLE: NDArray[np.float64] = np.array(
@@ -350,14 +352,29 @@ class WheelOdometry:
 
 
 class PlanarLidar:
-    """A planar scanning lidar on one link, by PyBullet's batched ray test (UST-20LX).
+    """A planar scanning lidar on one link (UST-20LX).
 
     Beams start at the lidar link origin and follow its orientation (a pitching robot tilts the
-    scan plane); they hit walls only (`RAY_MASK_WALLS`). The hit distances become ranges by the
-    beam model the grid ray caster uses (`walker.world.beam_model.reported_ranges`, REP 117): `inf`
+    scan plane, so beams climb or sink and may pass over or under a wall); they hit walls only
+    (`RAY_MASK_WALLS`). Two casters give the distance to the first wall along each beam:
+
+    - ``"walls"``: `walker.sim.lidar_caster.WallCaster`, exact ray casting against the world's
+      static box walls in numpy, at a cost set by the walls within range, not by the map:
+      5 to 6 times less than PyBullet's per 1081-beam scan on the shipped maps and on a dense
+      100 m building (`benchmarks/bench_lidar.py`). Its distances equal `rayTestBatch`'s on
+      the wall mesh to 1e-12 m, grazing beams included (tests/sim/test_lidar_caster.py).
+    - ``"bullet"``: PyBullet's batched ray test, which sees every body in the world.
+    - ``"auto"`` (default): the wall caster while the physics client holds only bodies it
+      accounts for (the floor, friction patches, the walls, this robot), PyBullet otherwise
+      (e.g. after a test or a scenario adds an obstacle); checked at every scan. Without
+      `walls`, the walls are those the `SimWorld` published in the client
+      (`WallCaster.from_client`), read at the first scan.
+
+    The hit distances become ranges by the beam model the grid ray caster uses
+    (`walker.world.beam_model.reported_ranges`, REP 117): `inf`
     for no return within range_max, `-inf` for a hit closer than range_min (too close to
-    measure); one noise draw per beam, returns clipped to [range_min, range_max]. NaN (an
-    invalid reading) comes only from the faults.
+    measure); one noise draw per beam, whichever caster ran, returns clipped to
+    [range_min, range_max]. NaN (an invalid reading) comes only from the faults.
 
     Faults (`walker.sim.scenario.LidarFault`) act on the scans stamped inside their windows,
     after the noise, so the noise stream is the same with and without them: "nan" makes every
@@ -372,11 +389,18 @@ class PlanarLidar:
         threads: `numThreads` for `rayTestBatch`.
         rng: noise source; None for exact ranges.
         faults: lidar faults to inject, on the simulation clock of the scan stamps.
+        caster: "auto", "walls" or "bullet" (above); settable later as `caster`.
+        walls: the world's walls (`WallCaster.from_world`); None finds them in the client.
+
+    Attributes:
+        last_source: which caster gave the latest scan, "walls" or "bullet" (None before the
+            first).
     """
 
     def __init__(self, client_id: int, body_id: int, link: int, config: LidarConfig,
                  threads: int, rng: np.random.Generator | None,
-                 faults: Sequence[LidarFault] = ()) -> None:
+                 faults: Sequence[LidarFault] = (), *, caster: LidarCaster = "auto",
+                 walls: WallCaster | None = None) -> None:
         self._cid = client_id
         self._body = body_id
         self._link = link
@@ -385,11 +409,30 @@ class PlanarLidar:
         self._rng = rng
         angles = config.angle_min_rad + config.angle_increment_rad * np.arange(config.n_beams)
         self._angles = angles
-        # Beam end points in the lidar frame at range_max; rotated into the world per scan.
-        self._ends_local = config.range_max_m * np.stack(
-            [np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
+        # Unit beam directions in the lidar frame; rotated into the world per scan.
+        self._dirs_local = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)],
+                                    axis=1)
+        self._ends_local = config.range_max_m * self._dirs_local
         self._from = np.empty((config.n_beams, 3))
         self.faults = tuple(faults)
+        self.caster = caster
+        self._given_walls = walls
+        self._walls: WallCaster | None = walls
+        self._covers_all = False  # the wall caster accounts for every body in the client
+        self._n_bodies = -1  # body count when `_walls` and `_covers_all` were last settled
+        self.last_source: Literal["walls", "bullet"] | None = None
+
+    @property
+    def caster(self) -> LidarCaster:
+        """"auto", "walls" or "bullet" (class docstring); settable."""
+        return self._caster
+
+    @caster.setter
+    def caster(self, caster: LidarCaster) -> None:
+        if caster not in ("auto", "walls", "bullet"):
+            raise ConfigError(f"lidar caster must be 'auto', 'walls' or 'bullet', got {caster!r}")
+        self._caster: LidarCaster = caster
+        self._n_bodies = -1  # settle the wall caster again at the next scan
 
     @property
     def faults(self) -> tuple[LidarFault, ...]:
@@ -430,6 +473,39 @@ class PlanarLidar:
         pos = state[4]
         return Pose2D(pos[0], pos[1], yaw_of(state[5]))
 
+    def rays(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The beams of a scan taken now: origin (3,) and unit directions (n_beams, 3), world
+        frame (the lidar link's origin and orientation)."""
+        origin, rot = self._frame()
+        return origin, self._dirs_local @ rot.T
+
+    def _frame(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        state = p.getLinkState(self._body, self._link, physicsClientId=self._cid)
+        return np.asarray(state[4], dtype=np.float64), _rotation(state[5])
+
+    def _wall_caster(self) -> WallCaster | None:
+        """The wall caster if this scan may use it (the `caster` rules), else None."""
+        if self._caster == "bullet":
+            return None
+        n = p.getNumBodies(physicsClientId=self._cid)
+        if n != self._n_bodies:
+            self._n_bodies = n
+            if self._given_walls is not None:
+                ids = {p.getBodyUniqueId(i, physicsClientId=self._cid) for i in range(n)}
+                self._covers_all = ids <= self._given_walls.bodies | {self._body}
+            else:
+                # Strict: None when some body is not the floor, a patch or a wall.
+                self._walls = WallCaster.from_client(self._cid, ignore=(self._body,))
+                self._covers_all = self._walls is not None
+                if self._walls is None and self._caster == "walls":
+                    self._walls = WallCaster.from_client(self._cid, ignore=(self._body,),
+                                                         strict=False)
+        if self._caster == "auto" and not self._covers_all:
+            return None
+        if self._walls is None:
+            raise ConfigError("lidar caster 'walls': no static walls found in the world")
+        return self._walls
+
     def read(self, stamp_s: float) -> LaserScan:
         """Take one scan.
 
@@ -442,22 +518,27 @@ class PlanarLidar:
             applied; a dropout does not stop this on-demand read (see `delivers`).
         """
         cfg = self.config
-        state = p.getLinkState(self._body, self._link, physicsClientId=self._cid)
-        origin = np.asarray(state[4], dtype=np.float64)
-        rot = _rotation(state[5])
-        self._from[:] = origin
-        to = origin + self._ends_local @ rot.T
-        hits = p.rayTestBatch(self._from, to, numThreads=self._threads,
-                              collisionFilterMask=RAY_MASK_WALLS, physicsClientId=self._cid)
-        n = cfg.n_beams
-        # itemgetter keeps the per-beam unpacking in C (a generator costs 3x more here).
-        fraction = np.fromiter(map(_FRACTION, hits), dtype=np.float64, count=n)
-        hit = np.fromiter(map(_OBJECT, hits), dtype=np.int64, count=n) >= 0
-        ranges = reported_ranges(np.where(hit, fraction * cfg.range_max_m, np.inf), cfg,
-                                 self._rng)
+        origin, rot = self._frame()
+        walls = self._wall_caster()
+        distance = (None if walls is None
+                    else walls.cast(origin, self._dirs_local @ rot.T, cfg.range_max_m))
+        if distance is not None:
+            self.last_source = "walls"
+        else:
+            # Other bodies in the world, or a fan the wall caster declines (tipped over).
+            self.last_source = "bullet"
+            self._from[:] = origin
+            hits = p.rayTestBatch(self._from, origin + self._ends_local @ rot.T,
+                                  numThreads=self._threads, collisionFilterMask=RAY_MASK_WALLS,
+                                  physicsClientId=self._cid)
+            n = cfg.n_beams
+            # itemgetter keeps the per-beam unpacking in C (a generator costs 3x more here).
+            fraction = np.fromiter(map(_FRACTION, hits), dtype=np.float64, count=n)
+            hit = np.fromiter(map(_OBJECT, hits), dtype=np.int64, count=n) >= 0
+            distance = np.where(hit, fraction * cfg.range_max_m, np.inf)
+        ranges = reported_ranges(distance, cfg, self._rng)
         if self._faults:
             self._inject(ranges, stamp_s)
         return LaserScan(stamp_s=stamp_s, angle_min=cfg.angle_min_rad,
                          angle_increment=cfg.angle_increment_rad, range_min=cfg.range_min_m,
                          range_max=cfg.range_max_m, ranges=ranges)
-

@@ -70,15 +70,16 @@ def test_distances_by_hand():
         return (c * dx - s * dy, s * dx + c * dy, dz)
 
     up = math.radians(45.0)
-    dirs = np.array([
+    dirs = np.array([  # a fan: azimuths increase
         world(math.cos(-0.5), math.sin(-0.5)),  # face x = 1 at y = -tan 0.5: 1 / cos 0.5
         world(1.0, 0.0),  # straight at the face: 1 m
+        # Climbing at 45 degrees: z = 1.52 at the face, over it.
+        world(math.cos(up) * math.cos(0.2), math.cos(up) * math.sin(0.2), math.sin(up)),
         world(math.cos(0.5), math.sin(0.5)),
-        world(math.cos(up), 0.0, math.sin(up)),  # climbs to z = 1.5 at the face: over it
         world(math.cos(2.5), math.sin(2.5)),  # away from the box
     ])
     out = caster.cast(origin, dirs, 20.0)
-    expected = [1 / math.cos(0.5), 1.0, 1 / math.cos(0.5), math.inf, math.inf]
+    expected = [1 / math.cos(0.5), 1.0, math.inf, 1 / math.cos(0.5), math.inf]
     np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12)
     # The same rays cut short by the range: the face at 1 m is out of a 0.9 m range.
     assert np.all(np.isinf(caster.cast(origin, dirs, 0.9)))
@@ -134,7 +135,7 @@ def test_discovered_walls_are_the_world_walls():
                 y = caster.frame.y_m + s * u + c * v
                 return np.array(sorted(zip(x.round(6), y.round(6),
                                            (b[:, 2] - b[:, 0]).round(6),
-                                           (b[:, 3] - b[:, 1]).round(6))))
+                                           (b[:, 3] - b[:, 1]).round(6), strict=True)))
             np.testing.assert_allclose(centres(found), centres(known), atol=1e-6)
             assert found.z_range_m == pytest.approx(known.z_range_m)
 
@@ -181,3 +182,21 @@ def test_lidar_falls_back_to_bullet_for_a_body_it_does_not_know(sim, make_box_ma
 def test_unknown_caster_is_refused(sim):
     with sim() as robot, pytest.raises(ConfigError, match="caster"):
         robot.lidar.caster = "raytrace"  # type: ignore[assignment]
+
+
+def test_lidar_with_given_walls_checks_the_bodies_itself(sim, make_box_map):
+    from walker.sim.sensors import PlanarLidar
+
+    with sim(make_box_map(), Pose2D(0.0, 0.0, 0.0), sensors=EXACT) as robot:
+        cid = robot.engine.client_id
+        link = next(j for j in range(p.getNumJoints(robot.body_id, physicsClientId=cid))
+                    if p.getJointInfo(robot.body_id, j, physicsClientId=cid)[12] == b"lidar_link")
+        lidar = PlanarLidar(cid, robot.body_id, link, EXACT.lidar, 1, None,
+                            walls=WallCaster.from_world(robot.world))
+        np.testing.assert_array_equal(lidar.read(0.0).ranges, robot.read_scan().ranges)
+        assert lidar.last_source == "walls"
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=(0.1, 0.1, 0.5),
+                                       physicsClientId=cid)
+        p.createMultiBody(0.0, shape, -1, (3.0, 0.0, 0.5), physicsClientId=cid)
+        lidar.read(0.0)
+        assert lidar.last_source == "bullet"
