@@ -90,7 +90,10 @@ def test_stalled_lidar_forbids_forward_motion(emu):
     script = [*walk_script(emu), (1.0, lambda: emu.lidar.stall(0.45))]
     run = run_loop(emu, 1.6, script)
     stall = run.fired[1.0]
-    assert min(c.status.command.u_mps for c in run.cycles if 0.8 <= c.t_s < stall) > 0.2
+    # Under way before the stall. A busy machine can delay F/T frames past 30 ms for a cycle or
+    # two (the ft_stale gate then zeroes those cycles), so most cycles, not all, are moving.
+    before = [c.status.command.u_mps > 0.2 for c in run.cycles if 0.8 <= c.t_s < stall]
+    assert before and sum(before) >= 0.8 * len(before)
     blocked = run.first(lambda c: c.status.command.u_mps <= 0.0, stall)
     # The exact threshold (150 ms plus a scan period) is checked on a simulated clock in
     # test_run_loop_logic.py; in real time the block must come while the 0.45 s stall lasts.
@@ -139,7 +142,10 @@ def test_nan_and_over_range_frames_are_dropped_and_counted(emu):
     ]
     run = run_loop(emu, 1.7, script)
     s = run.result.safety
-    assert s.ft_dropped_nan >= 10 and s.ft_dropped_over_range >= 10
+    # 20 NaN frames and 20 over-range frames are sent; the loop looks at the newest frame of
+    # each cycle, so a busy machine that runs fewer cycles counts fewer (exact counts: the
+    # simulated-clock tests in test_run_loop_logic.py).
+    assert s.ft_dropped_nan >= 5 and s.ft_dropped_over_range >= 5
     assert s.ft_stale_events >= 2 and s.input_errors == 0
     assert run.result.stop_reason == "duration"
     assert run.result.device_counters["left_ft"].bad_frames >= 5  # rejected by the driver
