@@ -260,6 +260,7 @@ class CiA402Drive:
             for word, target in ((CW_SHUTDOWN, "ready to switch on"),
                                  (CW_SWITCH_ON, "switched on"),
                                  (CW_ENABLE_OPERATION, "operation enabled")):
+                self._feed_host_heartbeat()
                 self._sdo_write(ns, 0x6040, 0, "<H", word)
                 self._wait_state(ns, (target,))
                 ns.controlword = word
@@ -454,6 +455,10 @@ class CiA402Drive:
     def _wait_state(self, ns: _NodeState, targets: tuple[str, ...]) -> None:
         deadline = time.monotonic() + self.settings.state_timeout_s
         while True:
+            # The state machine takes several SDO round trips per drive: keep the host's
+            # heartbeat going, or a drive waiting its turn trips its watchdog (set before
+            # enabling) on a slow bus or a busy computer and faults before it is enabled.
+            self._feed_host_heartbeat()
             sw = self._sdo_read(ns, 0x6041, 0, "<H")
             state = cia402_state(sw)
             if state in targets:
