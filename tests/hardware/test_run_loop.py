@@ -65,7 +65,10 @@ def test_wheels_follow_the_controller_when_pushed_with_grip_and_stop_without(emu
     assert all(c.status.command.u_mps >= 0.0 for c in run.after(1.7))
     assert run.after(stopped)[0].status.gate in ("hands_off", "ft_stale")
     assert all(c.speeds_qpps == (0, 0) for c in run.after(stopped))
-    assert run.result.safety.hands_off_stops >= 1
+    # The stop is the hands-off rule's, or, if late frames tripped the stale rule first (which
+    # restarts the controller from rest), that one's.
+    safety = run.result.safety
+    assert safety.hands_off_stops + safety.ft_stale_events >= 1
     assert run.result.shutdown == ("zero", "disable", "close")
     assert emu.drive.speeds == [0, 0] and emu.drive.timeout_s == pytest.approx(0.2)
 
