@@ -45,9 +45,8 @@ lines of a uniform grid of `bucket_m` buckets and sorted by bucket, once per wor
 
 Bodies. `WallCaster.bodies` are the bodies the caster accounts for: the walls it models, and
 the floor and friction patches, which lidar rays never hit (`RAY_MASK_WALLS`); the robot
-carrying the lidar is outside the ray mask too. `from_world` takes them from a `SimWorld`,
-`from_client` from the scene a `SimWorld` publishes in its PyBullet client
-(`walker.sim.world.published_scene`). The lidar falls back to `rayTestBatch` whenever the
+carrying the lidar is outside the ray mask too. `from_world` takes them from a `SimWorld`.
+The lidar falls back to `rayTestBatch` whenever the
 client holds any other body (`PlanarLidar`, caster "auto"). Nothing else is in a simulated world
 today (scenarios add no bodies). Moving obstacles would fit as further shape sets cast the same
 way each scan, from poses read per scan: boxes as four more faces each (their own frame and
@@ -63,12 +62,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pybullet as p
 from numpy.typing import ArrayLike, NDArray
 
 from walker.core.messages import Pose2D
 from walker.errors import ConfigError
-from walker.sim.world import published_scene
 
 if TYPE_CHECKING:
     from walker.sim.world import SimWorld
@@ -195,34 +192,6 @@ class WallCaster:
             world.rectangles, world.occ_map.resolution_m, world.occ_map.origin,
             world.wall_height_m, bodies=(world.floor_id, *world.patch_ids, *world.wall_ids),
             mimic_bullet_mesh=world.wall_shape == "mesh", **kwargs)
-
-    @classmethod
-    def from_client(cls, client_id: int, ignore: Iterable[int] = (), *, strict: bool = True,
-                    **kwargs: float) -> WallCaster | None:
-        """The walls a `SimWorld` published in a PyBullet client (`published_scene`).
-
-        Args:
-            client_id: PyBullet client.
-            ignore: bodies rays never hit besides the world's own (the robot carrying the
-                lidar, whose links are outside the ray mask).
-            strict: return None if the client holds any other body (an obstacle a test or a
-                scenario added, another robot): only PyBullet's ray test knows those.
-            **kwargs: `bucket_m`.
-
-        Returns:
-            The caster, or None (no published scene, or another body while `strict`).
-        """
-        scene = published_scene(client_id)
-        if scene is None:
-            return None
-        if strict:
-            known = set(scene.bodies) | set(ignore)
-            for i in range(p.getNumBodies(physicsClientId=client_id)):
-                if p.getBodyUniqueId(i, physicsClientId=client_id) not in known:
-                    return None
-        return cls.from_rectangles(scene.rectangles, scene.resolution_m, scene.origin,
-                                   scene.wall_height_m, bodies=scene.bodies,
-                                   mimic_bullet_mesh=scene.wall_shape == "mesh", **kwargs)
 
     @classmethod
     def from_rectangles(cls, rectangles: ArrayLike, resolution_m: float, origin: Pose2D,

@@ -366,9 +366,8 @@ class PlanarLidar:
     - ``"bullet"``: PyBullet's batched ray test, which sees every body in the world.
     - ``"auto"`` (default): the wall caster while the physics client holds only bodies it
       accounts for (the floor, friction patches, the walls, this robot), PyBullet otherwise
-      (e.g. after a test or a scenario adds an obstacle); checked at every scan. Without
-      `walls`, the walls are those the `SimWorld` published in the client
-      (`WallCaster.from_client`), read at the first scan.
+      (e.g. after a test or a scenario adds an obstacle), and always without `walls`;
+      checked at every scan.
 
     The hit distances become ranges by the beam model the grid ray caster uses
     (`walker.world.beam_model.reported_ranges`, REP 117): `inf`
@@ -390,7 +389,8 @@ class PlanarLidar:
         rng: noise source; None for exact ranges.
         faults: lidar faults to inject, on the simulation clock of the scan stamps.
         caster: "auto", "walls" or "bullet" (above); settable later as `caster`.
-        walls: the world's walls (`WallCaster.from_world`); None finds them in the client.
+        walls: the world's walls (`WallCaster.from_world`); None leaves only PyBullet's ray
+            test ("walls" is then refused).
 
     Attributes:
         last_source: which caster gave the latest scan, "walls" or "bullet" (None before the
@@ -416,7 +416,6 @@ class PlanarLidar:
         self._from = np.empty((config.n_beams, 3))
         self.faults = tuple(faults)
         self.caster = caster
-        self._given_walls = walls
         self._walls: WallCaster | None = walls
         self._covers_all = False  # the wall caster accounts for every body in the client
         self._n_bodies = -1  # body count when `_walls` and `_covers_all` were last settled
@@ -488,22 +487,15 @@ class PlanarLidar:
         if self._caster == "bullet":
             return None
         n = p.getNumBodies(physicsClientId=self._cid)
-        if n != self._n_bodies:
+        if n != self._n_bodies and self._walls is not None:
             self._n_bodies = n
-            if self._given_walls is not None:
-                ids = {p.getBodyUniqueId(i, physicsClientId=self._cid) for i in range(n)}
-                self._covers_all = ids <= self._given_walls.bodies | {self._body}
-            else:
-                # Strict: None when some body is not the floor, a patch or a wall.
-                self._walls = WallCaster.from_client(self._cid, ignore=(self._body,))
-                self._covers_all = self._walls is not None
-                if self._walls is None and self._caster == "walls":
-                    self._walls = WallCaster.from_client(self._cid, ignore=(self._body,),
-                                                         strict=False)
+            ids = {p.getBodyUniqueId(i, physicsClientId=self._cid) for i in range(n)}
+            self._covers_all = ids <= self._walls.bodies | {self._body}
         if self._caster == "auto" and not self._covers_all:
             return None
         if self._walls is None:
-            raise ConfigError("lidar caster 'walls': no static walls found in the world")
+            raise ConfigError("lidar caster 'walls': the lidar was given no walls "
+                              "(WallCaster.from_world)")
         return self._walls
 
     def read(self, stamp_s: float) -> LaserScan:

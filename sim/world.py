@@ -27,17 +27,12 @@ and so the friction, with the floor beneath it).
 Collision groups keep the lidar rays on the walls only and let the wheel spheres touch only the
 floor (the chassis' frame box is the robot's footprint against walls); see the `GROUP_*` masks.
 
-The world publishes its static scene in the PyBullet client, as user data on the floor body
-(`SCENE_USER_DATA_KEY`): the merged rectangles, resolution, origin, wall height and shape, and
-the ids of the floor, patch and wall bodies. Whoever holds only the client id (the simulated lidar's
-`walker.sim.lidar_caster.WallCaster.from_client`) reads it back with `published_scene`; PyBullet
-itself cannot return a concave mesh's triangles.
+The simulated lidar casts its rays on the walls' geometry (`WallCaster.from_world`), which it
+is handed by the rollator: PyBullet itself cannot return a concave mesh's triangles.
 """
 
 from __future__ import annotations
 
-import base64
-import json
 import math
 from collections import defaultdict
 from collections.abc import Sequence
@@ -48,7 +43,6 @@ import numpy as np
 import pybullet as p
 from numpy.typing import NDArray
 
-from walker.core.messages import Pose2D
 from walker.errors import ConfigError
 from walker.sim.engine import SimEngine
 
@@ -74,9 +68,6 @@ RAY_MASK_WALLS = GROUP_WALL
 
 PATCH_RAISE_M = 0.001
 PATCH_THICKNESS_M = 0.01
-
-SCENE_USER_DATA_KEY = "walker.sim_world"
-"""PyBullet user-data key, on the floor body, of the scene a `SimWorld` publishes."""
 
 _WALL_RGBA = (0.75, 0.72, 0.65, 1.0)
 _PATCH_RGBA = (0.3, 0.55, 0.95, 0.8)
@@ -113,46 +104,6 @@ class FrictionPatch:
     def contains(self, x_m: float, y_m: float) -> bool:
         """Whether a map-frame point lies on the patch."""
         return self.x_min_m <= x_m <= self.x_max_m and self.y_min_m <= y_m <= self.y_max_m
-
-
-@dataclass(frozen=True, eq=False)
-class PublishedScene:
-    """The static scene of a `SimWorld`, as read back from its PyBullet client.
-
-    Attributes:
-        rectangles: merged wall rectangles (row0, col0, n_rows, n_cols), int, shape (n, 4).
-        resolution_m: cell side of the map, m.
-        origin: the map origin (the wall rectangles' frame) in the world.
-        wall_height_m: height of the walls, m (they stand on the floor, z = 0).
-        wall_shape: how the walls were built, "mesh" or "boxes".
-        bodies: ids of the floor, friction patch and wall bodies.
-    """
-
-    rectangles: NDArray[np.int64]
-    resolution_m: float
-    origin: Pose2D
-    wall_height_m: float
-    wall_shape: WallShape
-    bodies: tuple[int, ...]
-
-
-def published_scene(client_id: int) -> PublishedScene | None:
-    """The scene a `SimWorld` published in a PyBullet client, or None if none did.
-
-    Args:
-        client_id: PyBullet client.
-    """
-    for i in range(p.getNumBodies(physicsClientId=client_id)):
-        body = p.getBodyUniqueId(i, physicsClientId=client_id)
-        key = p.getUserDataId(body, SCENE_USER_DATA_KEY, physicsClientId=client_id)
-        if key < 0:
-            continue
-        d = json.loads(p.getUserData(key, physicsClientId=client_id))
-        rects = np.frombuffer(base64.b64decode(d["rectangles"]), dtype="<i8").reshape(-1, 4)
-        return PublishedScene(rects.copy(), float(d["resolution_m"]), Pose2D(*d["origin"]),
-                              float(d["wall_height_m"]), d["wall_shape"],
-                              tuple(int(b) for b in d["bodies"]))
-    return None
 
 
 def merge_rectangles(occupied: NDArray[np.bool_]) -> list[tuple[int, int, int, int]]:
@@ -259,7 +210,6 @@ class SimWorld:
         else:
             self.wall_ids = self._build_mesh()
         self._wall_set = frozenset(self.wall_ids)
-        self._publish_scene()
         if self._gui:
             p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 1, physicsClientId=self._cid)
 
@@ -292,21 +242,6 @@ class SimWorld:
         return sorted({body for body, _ in found if body in self._wall_set})
 
     # -- construction ------------------------------------------------------------------------
-
-    def _publish_scene(self) -> None:
-        """Leave the scene in the client for `published_scene` (module docstring)."""
-        o = self.occ_map.origin
-        rects = np.asarray(self.rectangles, dtype="<i8").reshape(-1, 4)
-        payload = {
-            "rectangles": base64.b64encode(rects.tobytes()).decode("ascii"),
-            "resolution_m": self.occ_map.resolution_m,
-            "origin": [o.x_m, o.y_m, o.yaw_rad],
-            "wall_height_m": self.wall_height_m,
-            "wall_shape": self.wall_shape,
-            "bodies": [self.floor_id, *self.patch_ids, *self.wall_ids],
-        }
-        p.addUserData(self.floor_id, SCENE_USER_DATA_KEY, json.dumps(payload),
-                      physicsClientId=self._cid)
 
     def _grid_to_world(self, u: float, v: float) -> tuple[float, float]:
         o = self.occ_map.origin

@@ -104,8 +104,7 @@ def test_matches_ray_test_batch_on_shipped_maps(name):
     with SimEngine() as engine:
         world = SimWorld(engine, occ_map)
         cid = engine.client_id
-        casters = (WallCaster.from_world(world), WallCaster.from_client(cid))
-        assert casters[1] is not None
+        casters = (WallCaster.from_world(world),)
         # Level scans, and scans tilted enough that beams pass over the walls and under them
         # (the floor does not stop a lidar ray).
         for max_tilt in (0.0, math.radians(3.0)):
@@ -116,28 +115,6 @@ def test_matches_ray_test_batch_on_shipped_maps(name):
                     ours = caster.cast(origin, dirs, LIDAR.range_max_m)
                     assert ours is not None
                     assert_same_hits(ours, bullet)
-
-
-def test_discovered_walls_are_the_world_walls():
-    occ_map = load_map(shipped_map("lab"))
-    for shape in ("mesh", "boxes"):
-        with SimEngine() as engine:
-            world = SimWorld(engine, occ_map, wall_shape=shape)  # type: ignore[arg-type]
-            known = WallCaster.from_world(world)
-            found = WallCaster.from_client(engine.client_id)
-            assert found is not None and found.bodies == known.bodies
-            # Compare in the world frame: box centres and half sizes.
-            def centres(caster):
-                b = caster.boxes_m
-                u, v = 0.5 * (b[:, 0] + b[:, 2]), 0.5 * (b[:, 1] + b[:, 3])
-                c, s = math.cos(caster.frame.yaw_rad), math.sin(caster.frame.yaw_rad)
-                x = caster.frame.x_m + c * u - s * v
-                y = caster.frame.y_m + s * u + c * v
-                return np.array(sorted(zip(x.round(6), y.round(6),
-                                           (b[:, 2] - b[:, 0]).round(6),
-                                           (b[:, 3] - b[:, 1]).round(6), strict=True)))
-            np.testing.assert_allclose(centres(found), centres(known), atol=1e-6)
-            assert found.z_range_m == pytest.approx(known.z_range_m)
 
 
 def test_lidar_default_is_the_wall_caster_with_the_same_scan_and_noise(sim):

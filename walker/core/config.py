@@ -463,7 +463,7 @@ def _join(where: str, key: str) -> str:
     return f"{where} {key}" if where.endswith(":") else f"{where}.{key}"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _type_hints(cls: type) -> dict[str, Any]:
     """The resolved field annotations of a dataclass, once per class (resolving string
     annotations compiles each of them: most of the time of reading 72 scenarios)."""
