@@ -1,75 +1,98 @@
-"""Benchmark: closed-loop real-time factor of a scenario, and the harness's overhead over the
-bare engine (the same stepSimulation calls and 1081-ray batches, with none of our code).
+"""Benchmark: the closed-loop harness against its floor, the bare physics engine (SPEC 14).
 
-Run: python benchmarks/bench_harness.py [--scenario t-junction] [--repeat 3]
+Run: python benchmarks/bench_harness.py [--repeat 2] [--scenarios t-junction lab-run ...]
 
-Both are measured in the same process, one after the other, and the best of `--repeat`
-runs of each is kept (the machine is shared; the best run is the least disturbed).
+For each case, in one process:
+
+- harness: `SimRun` of the scenario, i.e. `walker sim` without printing: the robot's control
+  loop and controller, the user, the 100 Hz F/T and odometry, the 1081-beam 40 Hz lidar and the
+  safety observers, at 240 Hz physics;
+- bare engine: the same rollator URDF in the same world, `stepSimulation` at 240 Hz for the
+  same simulated time, with no lidar, no controller and none of our code;
+- the ratio harness / bare, the goal being 2.5 or less.
+
+Cases are the given shipped scenarios and the forward-medium user on two 100 m maps (a hall
+with pillars and a building of 5 m rooms, built by `bench_lidar.py`): the harness's cost must
+not grow with the map. The best of `--repeat` runs of each is kept (the machine is shared; the
+best run is the least disturbed). Timings belong here, never in test assertions.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import tempfile
 import time
+from pathlib import Path
 
-import numpy as np
 import pybullet as p
+from bench_lidar import building_map, hall_map, roomiest_pose
 
 from walker.sim.engine import EngineConfig, SimEngine
 from walker.sim.harness import SimRun
 from walker.sim.rollator import SimRollator
-from walker.sim.scenario import find_scenario
+from walker.sim.scenario import Scenario, find_scenario
 from walker.sim.world import SimWorld
-from walker.world.maps import load_map
+from walker.world.maps import load_map, save_map
 from walker.world.plan_cycle import resolve_map
 
+DEFAULT_SCENARIOS = ("t-junction", "lab-run", "near-wall")
 
-def harness_time(name: str) -> tuple[float, float]:
-    sc = find_scenario(name)
+
+def harness_time(sc: Scenario) -> tuple[float, float]:
     t0 = time.perf_counter()
     result = SimRun(sc).run()
     return time.perf_counter() - t0, result.sim_time_s
 
 
-def bare_time(name: str, sim_time_s: float) -> float:
-    """stepSimulation at 240 Hz and one 1081-ray batch per 6 steps (40 Hz), nothing else."""
-    sc = find_scenario(name)
+def bare_time(sc: Scenario, sim_time_s: float) -> float:
+    """The scenario's world and rollator, stepSimulation at 240 Hz for `sim_time_s`, nothing
+    else."""
     occ = load_map(resolve_map(sc.map))
-    n = int(round(sim_time_s * 240))
     t0 = time.perf_counter()
     engine = SimEngine(EngineConfig())
     world = SimWorld(engine, occ)
-    robot = SimRollator(engine, world, sc.start_pose)
+    SimRollator(engine, world, sc.start_pose)
     cid = engine.client_id
-    lidar = robot.lidar_pose()
-    ang = -2.356194490192345 + 0.004363323129985824 * np.arange(1081) + lidar.yaw_rad
-    z = 0.3
-    starts = [(lidar.x_m, lidar.y_m, z)] * 1081
-    ends = [(lidar.x_m + 20 * np.cos(a), lidar.y_m + 20 * np.sin(a), z) for a in ang]
-    for k in range(n):
+    for _ in range(int(round(sim_time_s / engine.dt))):
         p.stepSimulation(physicsClientId=cid)
-        if k % 6 == 0:
-            p.rayTestBatch(starts, ends, numThreads=1, physicsClientId=cid)
     elapsed = time.perf_counter() - t0
     engine.close()
     return elapsed
 
 
+def big_map_cases(folder: Path) -> list[Scenario]:
+    """The forward-medium user on a 100 m hall and a 100 m building, from their roomiest
+    cell."""
+    base = find_scenario("forward-medium")
+    cases = []
+    for name, occ in (("hall-100m", hall_map()), ("building-100m", building_map())):
+        path = folder / f"{name}.yaml"
+        save_map(occ, path)
+        pose = roomiest_pose(occ)
+        cases.append(dataclasses.replace(base, name=name, map=str(path),
+                                         start=(pose.x_m, pose.y_m, pose.yaw_rad),
+                                         goals={}, thesis=False))
+    return cases
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--scenario", default="t-junction")
-    parser.add_argument("--repeat", type=int, default=3)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenarios", nargs="*", default=list(DEFAULT_SCENARIOS))
+    parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--no-big-maps", action="store_true", help="skip the 100 m maps")
     args = parser.parse_args()
-    runs = [harness_time(args.scenario) for _ in range(args.repeat)]
-    wall, sim = min(runs)
-    bare = min(bare_time(args.scenario, sim) for _ in range(args.repeat))
-    print(f"scenario {args.scenario}: {sim:.1f} s simulated")
-    print(f"harness (closed loop, full lidar): {wall:.2f} s wall, "
-          f"real-time factor {sim / wall:.1f}")
-    print(f"bare engine (same steps and ray batches): {bare:.2f} s wall, "
-          f"real-time factor {sim / bare:.1f}")
-    print(f"harness / bare engine time: {wall / bare:.2f} "
-          f"(overhead {100 * (wall / bare - 1):.0f} %)")
+    with tempfile.TemporaryDirectory() as tmp:
+        cases = [find_scenario(n) for n in args.scenarios]
+        if not args.no_big_maps:
+            cases += big_map_cases(Path(tmp))
+        print(f"{'case':16s} {'sim s':>6s} {'harness s':>10s} {'RTF':>6s} {'bare s':>8s} "
+              f"{'bare RTF':>8s} {'harness/bare':>12s}")
+        for sc in cases:
+            wall, sim = min(harness_time(sc) for _ in range(args.repeat))
+            bare = min(bare_time(sc, sim) for _ in range(args.repeat))
+            print(f"{sc.name:16s} {sim:6.1f} {wall:10.2f} {sim / wall:6.1f} {bare:8.2f} "
+                  f"{sim / bare:8.1f} {wall / bare:12.2f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -140,6 +140,9 @@ class WallPassage:
         self._points = footprint_points(params, occ_map.resolution_m, self.INSET_M)
         self._centre = (params.frame_center_m[0], params.frame_center_m[1])
         self._last = self._centre_at(*start)
+        # Every footprint point lies within this distance of the frame centre.
+        self._reach = float(np.max(np.hypot(self._points[:, 0] - self._centre[0],
+                                            self._points[:, 1] - self._centre[1])))
 
     def _centre_at(self, x: float, y: float, yaw: float) -> tuple[float, float]:
         c, s = math.cos(yaw), math.sin(yaw)
@@ -152,7 +155,10 @@ class WallPassage:
         occ = self._map
         (x0, y0), (x1, y1) = self._last, self._centre_at(x, y, yaw)
         self._last = (x1, y1)
-        n = max(2, math.ceil(math.hypot(x1 - x0, y1 - y0) / (occ.resolution_m / 2)) + 1)
+        step = math.hypot(x1 - x0, y1 - y0)
+        if not occ.any_occupied_near(x1, y1, self._reach + step):
+            return False  # no wall near enough for the footprint or the path to reach
+        n = max(2, math.ceil(step / (occ.resolution_m / 2)) + 1)
         path = occ.is_occupied_at(np.linspace(x0, x1, n), np.linspace(y0, y1, n))
         return bool(path.any() or occ.is_occupied_at(*_in_map_frame(self._points, x, y,
                                                                       yaw)).any())

@@ -113,11 +113,15 @@ class SensorReadings:
     scan: LaserScan | None = None
 
 
-def _vec3(name: str, value: Vec3 | NDArray[np.float64]) -> NDArray[np.float64]:
-    v = np.asarray(value, dtype=np.float64)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
+def _vec3(name: str, value: Vec3 | NDArray[np.float64]) -> Vec3:
+    # Plain floats, not an array: this runs twice per physics step.
+    try:
+        x, y, z = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be three finite numbers (N), got {value!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise InputError(f"{name} must be three finite numbers (N), got {value!r}")
-    return v
+    return x, y, z
 
 
 class SimRollator:
@@ -291,11 +295,9 @@ class SimRollator:
         """
         left = _vec3("left handle force", left_xyz)
         right = _vec3("right handle force", right_xyz)
-        self._forces_local = (
-            (float(left[0]), float(left[1]), float(left[2])),
-            (float(right[0]), float(right[1]), float(right[2])))
-        self._forces_on = bool(np.any(left) or np.any(right))
-        self.ft.set_applied_forces(self._forces_local[0], self._forces_local[1])
+        self._forces_local = (left, right)
+        self._forces_on = any(left) or any(right)
+        self.ft.set_applied_forces(left, right)
 
     def set_sensor_offset(self, side: Side, force_n: Vec3 = (0.0, 0.0, 0.0),
                           torque_nm: Vec3 = (0.0, 0.0, 0.0)) -> None:

@@ -76,7 +76,7 @@ class SimUser:
     def __init__(self, spec: UserSpec, handle_offset_m: float, rng: np.random.Generator) -> None:
         self.spec = spec
         self.d = handle_offset_m
-        self._tremor_phase = rng.uniform(0, 2 * math.pi, size=2)
+        self._tremor_phase = tuple(float(v) for v in rng.uniform(0, 2 * math.pi, size=2))
         self._gait_phase = rng.uniform(0, 2 * math.pi)
         self._rng = rng
 
@@ -100,10 +100,12 @@ class SimUser:
             force, torque = self.intent(t_s - s.grip_at_s - s.hold_s, pose, speed_mps)
         f_l, f_r = split_handles(force, torque, self.d)
         gait = s.gait_ripple_n * math.sin(2 * math.pi * s.gait_hz * t_s + self._gait_phase)
-        tremor = s.tremor_n * np.sin(2 * math.pi * s.tremor_hz * t_s + self._tremor_phase)
+        # Scalar math, not numpy: this runs at the physics rate, and numpy's call overhead on
+        # two elements is most of the user's cost (math.sin gives the same values).
+        arg = 2 * math.pi * s.tremor_hz * t_s
         pushing = abs(force) > 0.5
-        f_l += float(tremor[0]) + (0.5 * gait if pushing else 0.0)
-        f_r += float(tremor[1]) + (0.5 * gait if pushing else 0.0)
+        f_l += s.tremor_n * math.sin(arg + self._tremor_phase[0]) + (0.5 * gait if pushing else 0.0)
+        f_r += s.tremor_n * math.sin(arg + self._tremor_phase[1]) + (0.5 * gait if pushing else 0.0)
         grip = -s.grip_n  # pressing down on the grip (robot -z)
         return HandForces((f_l, 0.0, grip), (f_r, 0.0, grip), force, torque, True)
 

@@ -569,3 +569,32 @@ def test_open_hall_is_centred() -> None:
     centre_x = m.origin.x_m + m.width_m / 2
     centre_y = m.origin.y_m + m.height_m / 2
     assert (centre_x, centre_y) == (pytest.approx(0.0, abs=1e-9), pytest.approx(0.0, abs=1e-9))
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7])
+def test_any_occupied_near_is_false_only_when_every_point_within_the_radius_is_free(
+        yaw: float) -> None:
+    rng = np.random.default_rng(5)
+    occupied = rng.random((40, 30)) < 0.01
+    occ = OccupancyMap(occupied, np.zeros_like(occupied), 0.05, Pose2D(-0.4, 0.3, yaw))
+    near_any = 0
+    for _ in range(400):
+        x, y = rng.uniform(-1.5, 1.5, size=2)
+        radius = float(rng.uniform(0.0, 0.3))
+        # Dense points of the disc (boundary included): none may be in an occupied cell when
+        # the quick test says no.
+        r = radius * np.sqrt(np.linspace(0.0, 1.0, 25))[:, None]
+        a = np.linspace(0.0, 2 * math.pi, 72)[None, :]
+        hit = occ.is_occupied_at(x + r * np.cos(a), y + r * np.sin(a)).any()
+        quick = occ.any_occupied_near(x, y, radius)
+        assert quick or not hit
+        near_any += quick
+    assert 0 < near_any < 400  # both answers occur
+
+
+def test_any_occupied_near_sees_a_cell_at_the_edge_of_the_radius() -> None:
+    occupied = np.zeros((10, 10), dtype=bool)
+    occupied[5, 8] = True  # spans x 0.40..0.45 m
+    occ = OccupancyMap(occupied, np.zeros_like(occupied), 0.05, Pose2D(0.0, 0.0, 0.0))
+    assert occ.any_occupied_near(0.10, 0.275, 0.30)  # reaches x = 0.40 exactly
+    assert not occ.any_occupied_near(0.10, 0.275, 0.19)  # a cell short, beyond the margin

@@ -241,6 +241,18 @@ class OccupancyMap:
         h, w = self.shape
         return (r >= 0) & (r < h) & (c >= 0) & (c < w)
 
+    def any_occupied_near(self, x: float, y: float, radius_m: float) -> bool:
+        """Whether any occupied cell lies in the grid-aligned square of half-side `radius_m`
+        (plus one cell) around one map-frame point: a cheap, conservative test, False only when
+        every point within `radius_m` falls in a cell that is not occupied (or off the grid)."""
+        u, v = self.world_to_grid(x, y)
+        res = self.resolution_m
+        reach = radius_m / res + 1.0
+        h, w = self.shape
+        r0, r1 = max(int(math.floor(v / res - reach)), 0), min(int(math.ceil(v / res + reach)), h)
+        c0, c1 = max(int(math.floor(u / res - reach)), 0), min(int(math.ceil(u / res + reach)), w)
+        return r0 < r1 and c0 < c1 and bool(self.occupied[r0:r1, c0:c1].any())
+
     def is_occupied_at(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.bool_]:
         """Whether map-frame points (m) fall in occupied cells; outside the grid is not occupied.
 
