@@ -33,6 +33,7 @@ from walker.core.admittance import Admittance
 from walker.core.bundle import PathBundle, make_bundle
 from walker.core.clustering import find_clusters
 from walker.core.config import BundleConfig, GridConfig, WalkerConfig
+from walker.core.geometry_cache import cached_geometry
 from walker.core.grid import (
     SURFACE_NUDGE_M,
     GridGeometry,
@@ -57,7 +58,14 @@ from walker.errors import InputError
 
 @functools.lru_cache(maxsize=8)
 def planner_geometry(grid: GridConfig, bundle: BundleConfig) -> GridGeometry:
-    """Bundles and grid tables for a configuration; computed once per process and reused."""
+    """Bundles and grid tables for a configuration: kept per process, and on disk per
+    configuration (`walker.core.geometry_cache`), so a new process loads them in
+    milliseconds."""
+    return cached_geometry(grid, bundle, compute_planner_geometry)
+
+
+def compute_planner_geometry(grid: GridConfig, bundle: BundleConfig) -> GridGeometry:
+    """Bundles and grid tables for a configuration, computed (SPEC 5-6)."""
     bundles: tuple[PathBundle, ...] = tuple(
         make_bundle(r, bundle.phi_max_rad, bundle.endpoint_spacing_m, bundle.sample_step_m)
         for r in bundle.radii_m
