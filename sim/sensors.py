@@ -38,7 +38,7 @@ import math
 import operator
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import pybullet as p
@@ -213,20 +213,30 @@ class HandleForceTorque:
         Returns:
             (left, right) wrenches in each sensor's frame (module docstring), N and N·m.
         """
+        newton_euler = self.config.ft_source != "reaction"
+        if newton_euler:
+            # One query each for both grips' link states and the robot's contacts: PyBullet's
+            # per-call cost, not the arithmetic, is what a 100 Hz read pays.
+            states = p.getLinkStates(self._body, self._joints, computeLinkVelocity=1,
+                                     physicsClientId=self._cid)
+            contacts = p.getContactPoints(bodyA=self._body, physicsClientId=self._cid)
+        noise = (None if self._rng is None
+                 else self._rng.normal(0.0, 1.0, 12).reshape(2, 6) * self._noise_std)
         out = []
         for i, side in enumerate(("left", "right")):
-            if self.config.ft_source == "reaction":
-                force, torque = self._from_reaction(self._joints[i])
+            if newton_euler:
+                joint = self._joints[i]
+                force, torque = self._from_newton_euler(
+                    i, states[i], [c for c in contacts if c[3] == joint])
             else:
-                force, torque = self._from_newton_euler(i)
+                force, torque = self._from_reaction(self._joints[i])
             f_off, t_off = self._sensor_offset[side]
             values = ([sign * force[axis] + f_off[k]
                        for k, (axis, sign) in enumerate(_SENSOR_AXES)]
                       + [sign * torque[axis] + t_off[k]
                          for k, (axis, sign) in enumerate(_SENSOR_AXES)])
-            if self._rng is not None:
-                values = (np.asarray(values) + self._rng.normal(0.0, 1.0, 6)
-                          * self._noise_std).tolist()
+            if noise is not None:
+                values = (np.asarray(values) + noise[i]).tolist()
             out.append(Wrench(stamp_s, (values[0], values[1], values[2]),
                               (values[3], values[4], values[5])))
         return out[0], out[1]
@@ -239,10 +249,9 @@ class HandleForceTorque:
         arm = _cross(self._offset, force)
         return force, (arm[0] - r[3], arm[1] - r[4], arm[2] - r[5])
 
-    def _from_newton_euler(self, i: int) -> tuple[Vec3, Vec3]:
-        joint = self._joints[i]
-        state = p.getLinkState(self._body, joint, computeLinkVelocity=1,
-                               physicsClientId=self._cid)
+    def _from_newton_euler(self, i: int, state: Sequence[Any],
+                           contacts: Sequence[Sequence[Any]]) -> tuple[Vec3, Vec3]:
+        """Grip `i`'s load from its link state (with velocities) and its contact points."""
         rot = p.getMatrixFromQuaternion(state[5])  # grip frame -> world, row-major
         ax = ay = az = 0.0
         if self._prev_vel is not None and self._step_dt > 0:
@@ -257,8 +266,6 @@ class HandleForceTorque:
         hand = self._applied[i]
         force = (hand[0] + body[0], hand[1] + body[1], hand[2] + body[2])
         torque = _cross(self._offset, force)
-        contacts = p.getContactPoints(bodyA=self._body, linkIndexA=joint,
-                                      physicsClientId=self._cid)
         sensor = state[4]
         for c in contacts:
             # contactNormalOnB points from B to A: the normal force on the grip is along it.
