@@ -190,6 +190,13 @@ class SimRollator:
         self._body_links = tuple(sorted(
             link for link in set(links.values()) - wheel_links
             if p.getCollisionShapeData(body, link, physicsClientId=cid)))
+        # How far those links reach from the robot-frame origin (at the start pose, at rest).
+        x0, y0 = pose.x_m, pose.y_m
+        self._body_extent_m = max(
+            math.hypot(x - x0, y - y0)
+            for link in self._body_links
+            for lo, hi in [p.getAABB(body, link, physicsClientId=cid)]
+            for x in (lo[0], hi[0]) for y in (lo[1], hi[1]))
 
         for link in links.values():
             p.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0,
@@ -449,7 +456,9 @@ class SimRollator:
         """
         cid, body = self._cid, self.body_id
         pose = self.pose()
-        reach = max_distance_m + 1.0  # the robot's own extent around its origin
+        reach = max_distance_m + max(1.0, self._body_extent_m)  # plus the robot's own extent
+        if not self.world.occ_map.any_occupied_near(pose.x_m, pose.y_m, reach):
+            return math.inf  # the walls are the map's occupied cells: none within reach
         best = math.inf
         for wall in self.world.walls_near((pose.x_m, pose.y_m), reach):
             # One query per link: asking for the whole body would also run the wheels.

@@ -245,7 +245,11 @@ class OccupancyMap:
         """Whether any occupied cell lies in the grid-aligned square of half-side `radius_m`
         (plus one cell) around one map-frame point: a cheap, conservative test, False only when
         every point within `radius_m` falls in a cell that is not occupied (or off the grid)."""
-        u, v = self.world_to_grid(x, y)
+        # Scalar math (the simulator asks this at 100 Hz): world_to_grid for one point.
+        o = self.origin
+        c, s = math.cos(o.yaw_rad), math.sin(o.yaw_rad)
+        dx, dy = x - o.x_m, y - o.y_m
+        u, v = c * dx + s * dy, -s * dx + c * dy
         res = self.resolution_m
         reach = radius_m / res + 1.0
         h, w = self.shape
