@@ -23,13 +23,21 @@ def cluster_span(phi_low: float, phi_high: float, radius_m: float) -> float:
 
 def group_free_paths(free: NDArray[np.bool_], c_sep: int) -> list[tuple[int, int]]:
     """Index ranges (first, last) of free paths grouped by the C_sep rule, lowest angle first."""
-    idx = np.flatnonzero(free)
-    if idx.size == 0:
-        return []
-    breaks = np.flatnonzero(np.diff(idx) > c_sep)
-    starts = np.concatenate(([0], breaks + 1))
-    ends = np.concatenate((breaks, [idx.size - 1]))
-    return [(int(idx[s]), int(idx[e])) for s, e in zip(starts, ends, strict=False)]
+    # A Python pass over the free indices: with ~100 paths a level, numpy's per-call cost
+    # (diff, concatenate, fancy indexing) is several times the work.
+    groups: list[tuple[int, int]] = []
+    first = last = -1
+    for i in np.flatnonzero(free).tolist():
+        if first < 0:
+            first = last = i
+        elif i - last > c_sep:
+            groups.append((first, last))
+            first = last = i
+        else:
+            last = i
+    if first >= 0:
+        groups.append((first, last))
+    return groups
 
 
 def find_clusters(
