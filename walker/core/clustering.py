@@ -50,21 +50,24 @@ def find_clusters(
     """Accepted clusters of one level (span above W_span), lowest angle first."""
     clusters = []
     for first, last in group_free_paths(free, c_sep):
-        phi_l, phi_k = float(phis_rad[first]), float(phis_rad[last])
-        span = cluster_span(phi_l, phi_k, radius_m)
-        if span <= w_span_m:
-            continue
-        phi_c = 0.5 * (phi_l + phi_k)
-        clusters.append(
-            Cluster(
-                level_radius_m=float(radius_m),
-                phi_rad=phi_c,
-                span_m=span,
-                kappa=curvature(phi_c, radius_m),
-                kappa_min=curvature(phi_l, radius_m),
-                kappa_max=curvature(phi_k, radius_m),
-                first_index=first,
-                last_index=last,
-            )
-        )
+        cluster = make_cluster(first, last, phis_rad, radius_m)
+        if cluster.span_m > w_span_m:
+            clusters.append(cluster)
     return tuple(clusters)
+
+
+def make_cluster(first: int, last: int, phis_rad: NDArray[np.float64],
+                 radius_m: float) -> Cluster:
+    """The cluster of paths first..last of a level (T-22 span, T-20 curvatures)."""
+    phi_l, phi_k = float(phis_rad[first]), float(phis_rad[last])
+    phi_c = 0.5 * (phi_l + phi_k)
+    return Cluster(
+        level_radius_m=float(radius_m),
+        phi_rad=phi_c,
+        span_m=cluster_span(phi_l, phi_k, radius_m),
+        kappa=curvature(phi_c, radius_m),
+        kappa_min=curvature(phi_l, radius_m),
+        kappa_max=curvature(phi_k, radius_m),
+        first_index=first,
+        last_index=last,
+    )

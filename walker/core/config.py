@@ -177,6 +177,44 @@ class ClusterConfig:
 
 
 @dataclass(frozen=True)
+class TightConfig:
+    """The tight-space level (SPEC 6.1): narrow openings ahead when the levels see none.
+
+    `radius_m`, `phi_max_rad`, `endpoint_spacing_m`, `sample_step_m`: its bundle, a forward
+    cone of fine paths. A path is free while the footprint rectangle (`ShieldConfig`) grown by
+    `margin_m`, swept along it, holds no obstacle cell; free paths `c_sep` apart form one
+    cluster, with no minimum span. A cluster is a passage (not open floor) only if blocked paths
+    flank it on both sides in the cone and the lidar sees through it at least `see_through_m`, and
+    `see_beyond_m` beyond the nearest return beside it in the cone. It is followed when the
+    levels see no cluster, or when the user's arc is blocked, no cluster of the levels lies
+    within `intent_window_rad` of the intention and the passage does; the robot then guides the
+    user through it at most at `max_speed_mps`.
+    """
+
+    enabled: bool = True
+    radius_m: float = 2.0
+    phi_max_rad: float = 0.6
+    endpoint_spacing_m: float = 0.025
+    sample_step_m: float = 0.05
+    margin_m: float = 0.05
+    c_sep: int = 2
+    see_through_m: float = 2.5
+    see_beyond_m: float = 1.0
+    intent_window_rad: float = 0.35
+    max_speed_mps: float = 0.3
+
+    def __post_init__(self) -> None:
+        _positive("tight", radius_m=self.radius_m, endpoint_spacing_m=self.endpoint_spacing_m,
+                  sample_step_m=self.sample_step_m, max_speed_mps=self.max_speed_mps)
+        _non_negative("tight", margin_m=self.margin_m, see_through_m=self.see_through_m,
+                      see_beyond_m=self.see_beyond_m, intent_window_rad=self.intent_window_rad)
+        if not (0 < self.phi_max_rad < math.pi / 2):
+            raise ConfigError(f"tight.phi_max_rad must be in (0, pi/2), got {self.phi_max_rad!r}")
+        if not (isinstance(self.c_sep, int) and self.c_sep >= 1):
+            raise ConfigError(f"tight.c_sep must be an integer >= 1, got {self.c_sep!r}")
+
+
+@dataclass(frozen=True)
 class VotingConfig:
     """Cluster voting in Observing (SPEC 8, T-24, and the stop-rule resolution)."""
 
@@ -390,6 +428,7 @@ class WalkerConfig:
     grid: GridConfig = field(default_factory=GridConfig)
     bundle: BundleConfig = field(default_factory=BundleConfig)
     clusters: ClusterConfig = field(default_factory=ClusterConfig)
+    tight: TightConfig = field(default_factory=TightConfig)
     voting: VotingConfig = field(default_factory=VotingConfig)
     shared: SharedControlConfig = field(default_factory=SharedControlConfig)
     damping: DampingConfig = field(default_factory=DampingConfig)

@@ -52,6 +52,7 @@ from walker.core.selection import ClusterVoter, classify, closest_cluster
 from walker.core.shared_control import AngularCommand, angular_command, damping_for
 from walker.core.shield import MotionShield, ShieldResult
 from walker.core.state_gate import DampingRamp, StateGate
+from walker.core.tight import plan_tight, tight_geometry
 from walker.core.wrench import WrenchProcessor
 from walker.errors import InputError
 
@@ -82,6 +83,9 @@ class PlanResult:
         raw_state: the state the planner saw in this cycle (SPEC 8), before hysteresis.
         blind: the lidar counted as blind (SPEC 12.2); the levels then hold no clusters.
         quality: the scan's validity (REP 117 classes and the forward-sector fractions).
+        tight: the tight-space level, when consulted (SPEC 6.1), else None.
+        narrow: the selected cluster is a tight-space one: the robot guides the user through
+            it at most at `TightConfig.max_speed_mps`.
     """
 
     grid: LocalGrid = field(repr=False)
@@ -94,6 +98,8 @@ class PlanResult:
     raw_state: State = "normal"
     blind: bool = False
     quality: ScanQuality | None = field(default=None, repr=False)
+    tight: LevelResult | None = None
+    narrow: bool = False
 
 
 @dataclass(frozen=True)
@@ -138,6 +144,8 @@ class Controller:
     ) -> None:
         self.config = cfg = config or WalkerConfig()
         self.geometry = planner_geometry(cfg.grid, cfg.bundle)
+        self.tight_geometry = (tight_geometry(self.geometry, cfg.tight, cfg.shield)
+                               if cfg.tight.enabled else None)
         self._static_points = static_map_points_m
         self.wrench = WrenchProcessor(cfg.wrench)
         self.admittance = Admittance(cfg.admittance)
@@ -211,6 +219,12 @@ class Controller:
         groups = tuple(level.clusters for level in levels)
         raw, chosen = self._classify(groups, levels, phi_h)
         arc_blocked = intention_blocked(levels, phi_h, cfg.states.assist_horizon_m)
+        openings = [c for g in groups for c in g]
+        tight, passage = self._passage(grid, openings, raw, arc_blocked, phi_h, blind)
+        if passage is not None:
+            # SPEC 6.1: a narrow opening the levels cannot see, followed robot-guided (as in
+            # Assistive) and slowly.
+            raw, chosen, openings = "assistive", passage, [passage]
         state = self.gate.update(raw, now_s, arc_blocked=arc_blocked)
         decided, decision_time = False, None
         if state == "observing":
@@ -232,12 +246,29 @@ class Controller:
             elif raw != state:
                 # Held in Normal/Assistive while the planner sees otherwise: follow the opening
                 # nearest the intention, if any (none: the Idle command, SPEC 9).
-                chosen = closest_cluster([c for g in groups for c in g], phi_h)
+                chosen = closest_cluster(openings, phi_h)
         self._yaw_since_plan = 0.0
         sweep_free = grid.obstacle_distance_m() > cfg.shared.turn_sweep_radius_m
+        narrow = passage is not None and chosen is passage and state != "observing"
         self._plan = PlanResult(grid, levels, state, chosen, decided, decision_time, sweep_free,
-                                raw_state=raw, blind=blind, quality=quality)
+                                raw_state=raw, blind=blind, quality=quality, tight=tight,
+                                narrow=narrow)
         return self._plan
+
+    def _passage(self, grid: LocalGrid, openings: list[Cluster], raw: State, arc_blocked: bool,
+                 phi_h: float, blind: bool) -> tuple[LevelResult | None, Cluster | None]:
+        """The tight level (when consulted) and the passage to follow, if any (SPEC 6.1)."""
+        tg, tight = self.tight_geometry, self.config.tight
+        if tg is None or blind:
+            return None, None
+        window = tight.intent_window_rad
+        if raw != "idle" and (not arc_blocked
+                              or any(abs(c.phi_rad - phi_h) <= window for c in openings)):
+            return None, None
+        level = plan_tight(tg, grid, tight)
+        candidates = [c for c in level.clusters
+                      if raw == "idle" or abs(c.phi_rad - phi_h) <= window]
+        return level, (closest_cluster(candidates, phi_h) if candidates else None)
 
     def _classify(self, groups: tuple[tuple[Cluster, ...], ...],
                   levels: tuple[LevelResult, ...], phi_h: float) -> tuple[State, Cluster | None]:
@@ -350,6 +381,11 @@ class Controller:
             # capped so that a harder push does not creep faster.
             return "planner", Command(min(u_d, self.config.states.idle_speed_cap_mps),
                                       ang.omega_radps), ang
+        if plan.narrow:
+            # SPEC 6.1: through a narrow opening at most at the tight speed, on the cluster's
+            # path (the curvature holds, so the yaw rate scales with the speed).
+            u = min(u_d, self.config.tight.max_speed_mps)
+            return "planner", Command(u, u * plan.selected.kappa if plan.selected else 0.0), ang
         return "planner", Command(u_d, ang.omega_radps), ang
 
     def _finish(
@@ -387,6 +423,8 @@ class Controller:
             shield=decision.shield,
             raw_state=plan.raw_state if plan else "normal",
             blind=decision.shield.blind,
+            tight=plan.tight if plan else None,
+            narrow=plan.narrow if plan else False,
         )
 
 

@@ -130,6 +130,9 @@ class ControllerRecord:
             contact, clearance; None only in records built by hand.
         raw_state: the planner's own state this cycle, before the SPEC 13 hysteresis.
         blind: the lidar counted as blind (SPEC 12.2).
+        tight: the tight-space level of the latest planning cycle, when it was consulted
+            (SPEC 6.1: only when the levels saw no cluster); None otherwise.
+        narrow: the robot follows a tight-space cluster (SPEC 6.1), at the tight speed cap.
     """
 
     stamp_s: float
@@ -154,6 +157,8 @@ class ControllerRecord:
     shield: ShieldResult | None = None
     raw_state: State = "normal"
     blind: bool = False
+    tight: LevelResult | None = None
+    narrow: bool = False
 
     @property
     def clusters(self) -> tuple[Cluster, ...]:
