@@ -1,7 +1,9 @@
 """The vendor bota-driver backend against our SensONE emulator (walker.hardware.bota; SPEC 11).
 
 The vendor library holds the GIL while it blocks, so the emulator runs in a child process.
-It also waits about 3 s for a sensor reboot when it opens the port: this test costs ~5 s.
+It also waits about 3 s for a sensor reboot when it opens the port: this test costs ~5 s. The
+emulator boots in 1 s and ignores commands until then (SPEC 11.1, resolution 3), so this also
+checks the emulator's boot model against the vendor driver's start-up timing.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ def _emulator_process(conn, stop) -> None:  # pragma: no cover - runs in the chi
     from walker.hardware.emulators.sensone import SensONEEmulator
 
     with SensONEEmulator(force_n=(4.0, -5.0, 60.0), torque_nm=(0.5, 0.25, -1.0),
-                         max_lifetime_s=35) as emu:
+                         boot_delay_s=1.0, max_lifetime_s=35) as emu:
         conn.send(emu.port)
         stop.wait(35)
         conn.send(emu.commands)

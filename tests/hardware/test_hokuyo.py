@@ -21,6 +21,7 @@ from walker.hardware.hokuyo import (
     decode_ranges,
     decode_scip,
     encode_scip,
+    missing_scans,
     parse_message,
     ranges_to_metres,
     scip_checksum,
@@ -158,26 +159,38 @@ def test_one_byte_chunks(emulator):
 
 
 def test_coalesced_scans(emulator):
-    with HokuyoLidar(_settings(emulator)) as lidar:
+    # A long stall timeout: a loaded machine must not turn this into a reconnect test.
+    with HokuyoLidar(_settings(emulator, stall_timeout_s=1.0)) as lidar:
         lidar.wait_for_scan(lidar.sequence)
         sent, seq = emulator.scans_sent, lidar.sequence
         emulator.coalesce_next(2)
         lidar.wait_for_scan(seq + 6, timeout_s=2)
         c = lidar.counters()
-        assert c.bad_frames == 0 and c.dropped_frames == 0
+        # Two scans in one segment lose nothing; only slots a loaded machine made the
+        # emulator skip may show up as drops.
+        assert c.bad_frames == 0 and c.dropped_frames <= emulator.scans_skipped
         assert lidar.sequence - seq >= emulator.scans_sent - sent - 1
 
 
 def test_bad_checksum_dropped_and_counted(emulator):
-    with HokuyoLidar(_settings(emulator)) as lidar:
+    # SPEC 11.1, resolution 6: a scan rejected for its checksum arrived, so it is a bad frame,
+    # not also a dropped one. The emulator stamps scans on a fixed grid and counts the slots it
+    # had to skip when the machine is loaded: the only gaps a client may count as drops.
+    with HokuyoLidar(_settings(emulator, stall_timeout_s=1.0)) as lidar:
         lidar.wait_for_scan()
         seq = lidar.sequence
         emulator.corrupt_next(2)
         lidar.wait_for_scan(seq + 4, timeout_s=2)
         c = lidar.counters()
-        # The two corrupted scans are dropped; a busy machine can delay the emulator's own
-        # scan clock past a period, which the driver rightly counts as a drop too.
-        assert c.bad_frames == 2 and c.dropped_frames >= 2 and c.reconnects == 0
+        assert c.bad_frames == 2 and c.reconnects == 0
+        assert c.dropped_frames <= emulator.scans_skipped
+
+
+def test_missing_scans_from_stamp_gaps():
+    assert missing_scans(25.0, 25.0) == 0
+    assert missing_scans(50.0, 25.0) == 1  # one scan never arrived
+    assert missing_scans(50.0, 25.0, rejected=1) == 0  # it arrived, with a bad checksum
+    assert missing_scans(100.0, 25.0, rejected=1) == 2
 
 
 def test_stall_detected_then_reconnect_with_backoff(emulator):
@@ -235,10 +248,10 @@ def test_timestamp_wrap_keeps_stamps_monotonic():
             stamps.append(scan.stamp_s)
         steps = np.diff(stamps)
         # Monotonic across the wrap (an unwrapped 24-bit clock would jump back 16777 s). A busy
-        # machine may delay one scan of the emulator's 25 ms schedule, which shortens the next
-        # step (it keeps its deadline); no step goes backwards or jumps.
-        assert np.all(steps > 0.0) and np.all(steps < 0.2)
-        assert 0.1 < stamps[-1] - stamps[0] < 1.0  # 7 periods of 25 ms, give or take a delay
+        # machine may make the emulator skip slots of its 25 ms grid, or this loop miss scans
+        # (it sees only the newest): steps of several periods, but none backwards or huge.
+        assert np.all(steps > 0.0) and np.all(steps < 1.0)
+        assert 0.1 < stamps[-1] - stamps[0] < 5.0  # at least 7 periods of 25 ms
         assert lidar.counters().bad_frames == 0
 
 

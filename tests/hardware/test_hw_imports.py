@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -40,3 +42,21 @@ def test_missing_library_names_the_extra(monkeypatch):
     drive = CiA402Drive(CiA402Wheel(1, 4096), CiA402Wheel(2, 4096), CiA402Settings())
     with pytest.raises(HardwareError, match="'python-can'"):
         drive.open()
+
+
+def test_emulators_share_no_code_with_the_drivers():
+    """SPEC 11.1: an emulator that used its driver's encoder or decoder could not catch its bugs."""
+    import walker.hardware.emulators as emulators
+
+    folder = Path(emulators.__file__).parent
+    for path in sorted(folder.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            elif isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            else:
+                continue
+            for name in names:
+                if name.startswith("walker"):
+                    assert name.startswith("walker.hardware.emulators"), f"{path.name}: {name}"

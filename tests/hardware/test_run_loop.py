@@ -201,7 +201,8 @@ def test_cia402_watchdog_before_enable_and_zero_before_disable(emu, cia402_bus):
     assert run.result.stop_reason == "stopped"
     assert max(c.status.command.u_mps for c in run.cycles) > 0.2
     # On the bus, node 1: the consumer heartbeat (0x1016) is written before the controlword
-    # that enables operation (0x000F), and the last RPDO while enabled carries speed 0.
+    # that enables operation (0x000F), the last RPDO while enabled carries speed 0, and the
+    # drive is then stopped by quick stop (SPEC 11.1, resolution 5), never left to coast.
     sdo = [(i, d) for i, (cid, d) in enumerate(frames) if cid == 0x601 and d[0] & 0xE0 == 0x20]
     watchdog = next(i for i, d in sdo if struct.unpack_from("<HB", d, 1) == (0x1016, 1))
     enable = next(i for i, d in sdo if struct.unpack_from("<HB", d, 1) == (0x6040, 0)
@@ -210,8 +211,8 @@ def test_cia402_watchdog_before_enable_and_zero_before_disable(emu, cia402_bus):
     rpdo = [struct.unpack("<Hi", d) for cid, d in frames if cid == 0x201]
     last_enabled = max(i for i, (cw, _) in enumerate(rpdo) if cw == 0x000F)
     assert rpdo[last_enabled][1] == 0 and max(v for _, v in rpdo) > 0
-    assert all(cw == 0x0006 and v == 0 for cw, v in rpdo[last_enabled + 1:])
-    assert all(d.state in ("ready to switch on", "switch on disabled") for d in drives)
+    assert all(cw == 0x0002 and v == 0 for cw, v in rpdo[last_enabled + 1:])
+    assert all(d.state == "switch on disabled" and d.coast_events == [] for d in drives)
     assert run.result.shutdown == ("zero", "disable", "close")
 
 

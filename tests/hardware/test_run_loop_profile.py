@@ -11,7 +11,7 @@ import pytest
 from walker.core.messages import Wrench
 from walker.errors import ConfigError
 from walker.runtime import emulation
-from walker.runtime.hardware_io import axis_permutation, canonical_wrench
+from walker.runtime.hardware_io import axis_permutation, build_drive, canonical_wrench
 from walker.runtime.profile import (
     HandleSensor,
     load_profile,
@@ -30,12 +30,25 @@ def test_shipped_profiles_load():
     assert {"iwalk", "emulated"} <= set(shipped_profile_names())
     iwalk = load_profile("iwalk", env={})
     assert iwalk.drive.backend == "cia402" and iwalk.drive.cia402.channel == "can0"
+    cia402 = iwalk.drive.cia402  # SPEC 11.1: quick-stop ramp, ramp before shutdown
+    assert (cia402.quick_stop_option_code, cia402.shutdown_option_code) == (2, 1)
     assert iwalk.ft.left.port == "/dev/ttyUSB0"  # the ${VAR:-fallback}
     assert (iwalk.safety.ft_stale_s, iwalk.safety.lidar_stale_s) == (0.030, 0.150)
     emulated = load_profile("worlds/robots/emulated.yaml", env=EMULATED_ENV)
     assert emulated.lidar.port == 40123 and isinstance(emulated.lidar.port, int)
     assert emulated.lidar.host == "127.0.0.1"
     assert emulated.drive.roboclaw.port == "/dev/pts/9" and emulated.drive.roboclaw.address == 128
+
+
+def test_the_profiles_option_codes_reach_the_drive():
+    import dataclasses
+
+    iwalk = load_profile("iwalk", env={})
+    cia402 = dataclasses.replace(iwalk.drive.cia402, quick_stop_option_code=6,
+                                 shutdown_option_code=0)
+    profile = dataclasses.replace(iwalk, drive=dataclasses.replace(iwalk.drive, cia402=cia402))
+    settings = build_drive(profile).settings  # not opened: no CAN bus is touched
+    assert (settings.quick_stop_option_code, settings.shutdown_option_code) == (6, 0)
 
 
 def test_controller_config_takes_geometry_mounting_and_limits():
@@ -66,6 +79,9 @@ def test_controller_config_takes_geometry_mounting_and_limits():
                                     r"1.5 m/s; set 'unsafe: true'"),
     ({"safety": {"ft_stale_s": 100}}, r"safety.ft_stale_s = 100 s is beyond the sanity bound"),
     ({"limits": {"u_max_mps": 1e6}, "unsafe": "yes"}, r"unsafe: expected bool"),
+    ({"drive": {"cia402": {"quick_stop_option_code": 0}}},
+     r"drive.cia402: quick_stop_option_code must be 1..8 or null \(0 lets the wheels coast\)"),
+    ({"drive": {"cia402": {"shutdown_option_code": 2}}}, "shutdown_option_code must be 0, 1"),
 ])
 def test_bad_profiles_are_refused_naming_the_key(data, message):
     with pytest.raises(ConfigError, match=message):

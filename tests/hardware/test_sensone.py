@@ -192,12 +192,37 @@ def test_unacknowledged_configuration_raises():
     master, slave = os.openpty()  # a port where nobody answers
     try:
         tty.setraw(slave)
-        settings = SensONESettings(reply_timeout_s=0.1)
-        with pytest.raises(HardwareError, match="did not acknowledge 'C'"):
-            SensONEReader(os.ttyname(slave), settings).open()
+        port = os.ttyname(slave)
+        settings = SensONESettings(boot_timeout_s=0.3, command_retry_s=0.1)
+        with pytest.raises(HardwareError, match=rf"on {port} did not acknowledge 'C' within "
+                                                r"0.3 s \(sent \d+ times; no App Init seen\)"):
+            SensONEReader(port, settings).open()
+        os.set_blocking(master, False)
+        assert os.read(master, 4096).count(b"C\n") >= 2  # resent while it might be booting
     finally:
         os.close(master)
         os.close(slave)
+
+
+# ---- SPEC 11.1, resolution 3: the sensor boots after the port opens ------------------------------
+def test_slow_boot_is_waited_for():
+    # The sensor ignores everything until it prints App Init: a single 'C' sent right after
+    # opening the port is lost, and the driver must send it again.
+    with SensONEEmulator(force_n=WRENCH[:3], boot_delay_s=0.3, max_lifetime_s=10) as emu:
+        with SensONEReader(emu.port, name="left handle") as reader:
+            assert emu.ignored_bytes >= 2  # the 'C' sent while it booted
+            assert emu.commands == ["C", "c,0,1,0,4", "f,512,0,0,1", "R"]
+            assert reader.wait_for_frame().frame.force_n == pytest.approx(WRENCH[:3])
+
+
+def test_reboot_when_the_port_opens():
+    with SensONEEmulator(boot_delay_s=0.15, max_lifetime_s=10) as emu:
+        with SensONEReader(emu.port) as reader:
+            reader.wait_for_frame()
+        emu.reboot()  # as the sensor does when its port is opened again
+        with SensONEReader(emu.port) as reader:
+            reader.wait_for_frame()
+        assert emu.commands.count("C") == 2 and emu.commands[-1] == "R"
 
 
 def test_read_as_is_without_configuration(emulator):

@@ -10,17 +10,38 @@ accessed by expedited SDO with explicit little-endian packing, so no EDS is need
     0x1800/0x1A00  TPDO1: statusword 0x6041 (U16) + position actual 0x6064 (I32), type 1 (SYNC)
     0x1801/0x1A01  TPDO2: velocity actual 0x606C (I32), type 1 (SYNC)
     0x6060:00 I8   modes of operation = 3 (profile velocity); 0x6061 display is checked
+    0x605A:00 I16  quick stop option code (default 2: quick-stop ramp, then switch on disabled)
+    0x605B:00 I16  shutdown option code (default 1: profile deceleration ramp, then power off)
     0x6083/0x6084  profile acceleration / deceleration (optional)
+    0x6085:00 U32  quick stop deceleration (optional)
 
 Sequence: `open()` puts each node in PRE-OPERATIONAL, checks it answers, sets its heartbeat,
-mode 3 and the PDO mapping, then starts it (NMT OPERATIONAL) and produces SYNC every
-`sync_period_s`, so both wheels are sampled at the same instant. `enable()` walks the controlword
-state machine by SDO (fault reset if needed, shutdown 0x06 -> Ready to switch on, switch on 0x07
--> Switched on, enable operation 0x0F -> Operation enabled, each confirmed on the statusword);
-`command_wheels()` sends RPDO1; `disable()` sends target 0 and shutdown.
+mode 3, the option codes and ramps and the PDO mapping, then starts it (NMT OPERATIONAL) and
+produces SYNC every `sync_period_s`, so both wheels are sampled at the same instant.
+
+`enable()` sets the target velocity to 0 and walks each drive to "operation enabled" from
+whatever state it is in, along the transitions of CiA 402 / IEC 61800-7-201 (the path canopen's
+`BaseNode402` takes; SPEC 11.1, resolution 4), confirming each on the statusword:
+
+    not ready to switch on -> (1, by itself)        fault reaction active -> (14, by itself)
+    fault --0x0000, then 0x0080 (rising edge: fault reset, 15)--> switch on disabled
+    quick stop active --(its ramp to standstill first) 0x0000 (disable voltage, 12)--> switch
+        on disabled; a drive that falls back to switch on disabled by itself is followed there
+    switch on disabled --0x0006 (shutdown, 2)--> ready to switch on --0x0007 (switch on, 3)-->
+        switched on --0x000F (enable operation, 4)--> operation enabled
+
+`command_wheels()` sends RPDO1. `disable()` stops in a controlled way (resolution 5): quick stop
+(0x0002, transition 11) goes to both drives at once; each decelerates on its quick-stop ramp and,
+with quick-stop option codes 1..4, falls back to "switch on disabled" by itself at standstill
+(12); with codes 5..8 it holds zero speed, and walker sends disable voltage (12) once velocity
+actual (0x606C) shows standstill. The power stage goes off only at standstill; a drive still
+turning after `stop_timeout_s` is left on its ramp and reported. The shutdown option code 1
+makes a Shutdown from "operation enabled" (transition 8, which walker does not send while
+moving) ramp down before it switches the power off too.
 
 Faults (`fault()`): statusword bit 3 (with the last EMCY error code), a drive heartbeat older than
-`heartbeat_timeout_s`, an NMT state other than OPERATIONAL, or no TPDO for
+`heartbeat_timeout_s`, an NMT state other than OPERATIONAL, a drive that left "operation
+enabled" while walker has it enabled (its own quick-stop input, say), or no TPDO for
 `process_data_timeout_s`.
 
 Watchdog: `set_watchdog(t)` makes each drive consume the host's heartbeat with timeout t; the
@@ -47,8 +68,22 @@ CW_SHUTDOWN = 0x0006
 CW_SWITCH_ON = 0x0007
 CW_ENABLE_OPERATION = 0x000F
 CW_DISABLE_VOLTAGE = 0x0000
+CW_QUICK_STOP = 0x0002
 CW_FAULT_RESET = 0x0080
 SW_FAULT = 0x0008
+
+# The step towards "operation enabled" from each state (CiA 402 state machine): controlword,
+# command name, transition number, the state it leads to.
+_ENABLE_STEPS = {
+    "switch on disabled": (CW_SHUTDOWN, "shutdown", 2, "ready to switch on"),
+    "ready to switch on": (CW_SWITCH_ON, "switch on", 3, "switched on"),
+    "switched on": (CW_ENABLE_OPERATION, "enable operation", 4, "operation enabled"),
+    "quick stop active": (CW_DISABLE_VOLTAGE, "disable voltage", 12, "switch on disabled"),
+    "fault": (CW_FAULT_RESET, "fault reset", 15, "switch on disabled"),
+}
+# States the drive leaves by itself: transitions 1 and 14.
+_AUTOMATIC = {"not ready to switch on": "switch on disabled", "fault reaction active": "fault"}
+_MAX_STEPS = 10  # the longest path (fault reaction active) takes 5
 
 _NMT_OPERATIONAL = 0x05
 _NMT_NAMES = {0x00: "BOOT-UP", 0x04: "STOPPED", 0x05: "OPERATIONAL", 0x7F: "PRE-OPERATIONAL"}
@@ -119,7 +154,14 @@ class CiA402Settings:
         produce_sync: False when another master on the bus already produces SYNC.
         process_data_timeout_s: no TPDO for this long is a fault, s.
         state_timeout_s: wait per state-machine transition, s.
+        stop_timeout_s: wait for standstill after quick stop (and for a drive's own ramp or
+            fault reaction before `enable()` goes on), s.
+        standstill_radps: wheel speed below which a drive is at standstill, rad/s.
         profile_acceleration, profile_deceleration: 0x6083/0x6084 in drive units, or None.
+        quick_stop_deceleration: 0x6085 in drive units, or None (the drive's own).
+        quick_stop_option_code: 0x605A, 1..8 (1..4 fall back to switch on disabled after the
+            ramp, 5..8 hold zero speed in quick stop active), or None to keep the drive's.
+        shutdown_option_code: 0x605B, 0 (power off at once) or 1 (ramp first), or None.
     """
 
     interface: str = "socketcan"
@@ -132,16 +174,29 @@ class CiA402Settings:
     produce_sync: bool = True
     process_data_timeout_s: float = 0.1
     state_timeout_s: float = 0.5
+    stop_timeout_s: float = 2.0
+    standstill_radps: float = 0.05
     profile_acceleration: int | None = None
     profile_deceleration: int | None = None
+    quick_stop_deceleration: int | None = None
+    quick_stop_option_code: int | None = 2
+    shutdown_option_code: int | None = 1
 
     def __post_init__(self) -> None:
         for name in ("heartbeat_period_s", "heartbeat_timeout_s", "sync_period_s",
-                     "process_data_timeout_s", "state_timeout_s"):
+                     "process_data_timeout_s", "state_timeout_s", "stop_timeout_s",
+                     "standstill_radps"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"cia402.{name} must be > 0, got {getattr(self, name)!r}")
         if self.heartbeat_timeout_s <= self.heartbeat_period_s:
             raise ConfigError("cia402.heartbeat_timeout_s must exceed heartbeat_period_s")
+        if self.quick_stop_option_code not in (None, *range(1, 9)):
+            raise ConfigError("cia402.quick_stop_option_code must be 1..8 (0 would switch the "
+                              "power off at once and let the wheels coast), got "
+                              f"{self.quick_stop_option_code!r}")
+        if self.shutdown_option_code not in (None, 0, 1):
+            raise ConfigError("cia402.shutdown_option_code must be 0 or 1, got "
+                              f"{self.shutdown_option_code!r}")
 
 
 @dataclass
@@ -160,6 +215,11 @@ class _NodeState:
     emcy_code: int | None = None
     unwrap: EncoderUnwrapper = field(default_factory=EncoderUnwrapper)
     controlword: int = CW_SHUTDOWN
+    enabled_at: float | None = None
+
+    @property
+    def where(self) -> str:
+        return f"CiA 402 {self.label} drive (node {self.wheel.node_id})"
 
 
 class CiA402Drive:
@@ -220,14 +280,18 @@ class CiA402Drive:
             raise
 
     def close(self) -> None:
-        """Stop the motors (best effort), stop the nodes' PDOs and disconnect."""
-        network, self._network = self._network, None
-        if network is None:
+        """Stop the motors (best effort, `disable()` if enabled), stop the PDOs, disconnect."""
+        if self._network is None:
             return
+        if self._enabled:
+            _best_effort(self.disable)
+        network, self._network = self._network, None
         self._enabled = False
         for ns in self._nodes:
             if ns.node is not None:
-                _best_effort(self._send_rpdo, ns, CW_SHUTDOWN, 0, network)
+                # Quick stop is safe in every state: a ramp from "operation enabled", no-op
+                # where the power is already off.
+                _best_effort(self._send_rpdo, ns, CW_QUICK_STOP, 0, network)
                 _best_effort(setattr, ns.node.nmt, "state", "PRE-OPERATIONAL")
         _best_effort(network.sync.stop)
         _best_effort(network.disconnect)
@@ -241,43 +305,42 @@ class CiA402Drive:
 
     # ---- power state -----------------------------------------------------------------------
     def enable(self) -> None:
-        """Fault-reset if needed, then shutdown -> switch on -> enable operation on both drives.
+        """Target 0, then each drive to "operation enabled" from whatever state it is in.
 
         Raises:
-            HardwareError: a drive does not reach "operation enabled" in time.
+            HardwareError: a drive does not take a transition in time (module doc).
         """
-        network = self._require_open()
+        self._require_open()
         self._feed_host_heartbeat(force=True)
         for ns in self._nodes:
-            ns.controlword = CW_SHUTDOWN
-            self._send_rpdo(ns, CW_SHUTDOWN, 0, network)
-            sw = self._sdo_read(ns, 0x6041, 0, "<H")
-            if cia402_state(sw) in ("fault", "fault reaction active"):
-                self._sdo_write(ns, 0x6040, 0, "<H", CW_DISABLE_VOLTAGE)
-                self._sdo_write(ns, 0x6040, 0, "<H", CW_FAULT_RESET)
-                self._wait_state(ns, ("switch on disabled",))
-                ns.emcy_code = None
-            for word, target in ((CW_SHUTDOWN, "ready to switch on"),
-                                 (CW_SWITCH_ON, "switched on"),
-                                 (CW_ENABLE_OPERATION, "operation enabled")):
-                self._feed_host_heartbeat()
-                self._sdo_write(ns, 0x6040, 0, "<H", word)
-                self._wait_state(ns, (target,))
-                ns.controlword = word
+            self._sdo_write(ns, 0x60FF, 0, "<i", 0)  # no stale target when the power comes on
+            self._walk_to_enabled(ns)
+            ns.controlword = CW_ENABLE_OPERATION
+            ns.enabled_at = time.monotonic()
         self._enabled = True
 
     def disable(self) -> None:
-        """Target velocity 0 and shutdown (motor power off) on both drives."""
+        """Quick stop on both drives, power off at standstill (module doc).
+
+        Raises:
+            HardwareError: a drive did not answer, or still turns after `stop_timeout_s`.
+        """
         self._enabled = False
         network = self._network
         if network is None:
             return
-        errors = []
-        for ns in self._nodes:
-            ns.controlword = CW_SHUTDOWN
+        errors, stopping = [], []
+        for ns in self._nodes:  # both at once, so that the wheels stop together
+            ns.controlword = CW_QUICK_STOP
             try:
-                self._send_rpdo(ns, CW_SHUTDOWN, 0, network)
-                self._sdo_write(ns, 0x6040, 0, "<H", CW_SHUTDOWN)
+                self._send_rpdo(ns, CW_QUICK_STOP, 0, network)
+                stopping.append(ns)
+            except HardwareError as exc:
+                errors.append(str(exc))
+        for ns in stopping:
+            try:
+                self._sdo_write(ns, 0x6040, 0, "<H", CW_QUICK_STOP)  # confirmed by the drive
+                self._finish_stop(ns)
             except HardwareError as exc:
                 errors.append(str(exc))
         if errors:
@@ -352,10 +415,27 @@ class CiA402Drive:
                 code = f", error code 0x{ns.emcy_code:04X}" if ns.emcy_code else ""
                 return (f"{where}: drive fault ({cia402_state(ns.statusword)}, statusword "
                         f"0x{ns.statusword:04X}{code})")
+            left = self._left_operation_enabled(ns)
+            if left is not None:
+                return f"{where}: {left}"
             if s.produce_sync and (ns.pdo_stamp is None
                                    or now - ns.pdo_stamp > s.process_data_timeout_s):
                 return f"{where}: no process data (TPDO) for {s.process_data_timeout_s:.2f} s"
         return None
+
+    def _left_operation_enabled(self, ns: _NodeState) -> str | None:
+        """What an enabled drive's latest TPDO says when it is no longer "operation enabled"."""
+        if not self._enabled or ns.enabled_at is None or ns.statusword is None:
+            return None
+        # A TPDO sampled before enable() finished may still be on its way: judge only later ones.
+        fresh_after = ns.enabled_at + max(3 * self.settings.sync_period_s, 0.05)
+        if ns.pdo_stamp is None or ns.pdo_stamp < fresh_after:
+            return None
+        state = cia402_state(ns.statusword)
+        if state == "operation enabled":
+            return None
+        return (f"in '{state}' (statusword 0x{ns.statusword:04X}) while enabled, expected "
+                "'operation enabled'")
 
     def set_watchdog(self, timeout_s: float) -> None:
         """Drives fault (and stop) when `command_wheels` stops for `timeout_s` s; 0 disables.
@@ -401,6 +481,12 @@ class CiA402Drive:
             self._sdo_write(ns, 0x6083, 0, "<I", s.profile_acceleration)
         if s.profile_deceleration is not None:
             self._sdo_write(ns, 0x6084, 0, "<I", s.profile_deceleration)
+        if s.quick_stop_deceleration is not None:
+            self._sdo_write(ns, 0x6085, 0, "<I", s.quick_stop_deceleration)
+        for index, key, code in ((0x605A, "quick_stop_option_code", s.quick_stop_option_code),
+                                 (0x605B, "shutdown_option_code", s.shutdown_option_code)):
+            if code is not None:
+                self._write_option_code(ns, index, key, code)
         self._map_pdo(ns, 0x1400, 0x1600, 0x200 + node_id, 255,
                       ((0x6040, 0, 16), (0x60FF, 0, 32)))
         self._map_pdo(ns, 0x1800, 0x1A00, 0x180 + node_id, 1, ((0x6041, 0, 16), (0x6064, 0, 32)))
@@ -452,24 +538,110 @@ class CiA402Drive:
             raise HardwareError(f"CiA 402 {ns.label} drive (node {ns.wheel.node_id}): "
                                 f"0x{index:04X}:{sub:02X} answered {len(data)} bytes") from None
 
-    def _wait_state(self, ns: _NodeState, targets: tuple[str, ...]) -> None:
-        deadline = time.monotonic() + self.settings.state_timeout_s
+    def _write_option_code(self, ns: _NodeState, index: int, key: str, code: int) -> None:
+        try:
+            self._sdo_write(ns, index, 0, "<h", code)
+        except HardwareError as exc:
+            raise HardwareError(f"{exc}; set cia402.{key} to null if the drive has no such "
+                                "object (it then keeps its own)") from None
+
+    def _read_state(self, ns: _NodeState) -> tuple[int, str]:
+        # The state machine takes several SDO round trips per drive: keep the host's heartbeat
+        # going, or a drive waiting its turn trips its watchdog (set before enabling) on a
+        # slow bus or a busy computer and faults before it is enabled.
+        self._feed_host_heartbeat()
+        sw = self._sdo_read(ns, 0x6041, 0, "<H")
+        with self._lock:  # fresher than the last TPDO until the next SYNC
+            ns.statusword = sw
+        return sw, cia402_state(sw)
+
+    def _walk_to_enabled(self, ns: _NodeState) -> None:
+        """Follow the profile's transitions from the drive's state to "operation enabled"."""
+        s = self.settings
+        for _ in range(_MAX_STEPS):
+            sw, state = self._read_state(ns)
+            if state == "operation enabled":
+                return
+            if state in _AUTOMATIC:  # transitions 1 and 14: the drive moves on by itself
+                self._await_leaving(ns, state, s.stop_timeout_s + s.state_timeout_s,
+                                    "by itself", _AUTOMATIC[state])
+                continue
+            if state == "quick stop active" and not self._at_standstill(ns):
+                # Disable voltage would free a turning wheel: let the ramp finish first. With
+                # quick-stop codes 1..4 the drive then falls back to switch on disabled itself.
+                self._await_standstill(ns)
+                continue
+            if state not in _ENABLE_STEPS:
+                raise HardwareError(f"{ns.where}: statusword 0x{sw:04X} is no CiA 402 state")
+            cw, name, number, target = _ENABLE_STEPS[state]
+            if state == "fault":  # the reset acts on the rising edge of bit 7: lower it first
+                self._sdo_write(ns, 0x6040, 0, "<H", CW_DISABLE_VOLTAGE)
+            self._sdo_write(ns, 0x6040, 0, "<H", cw)
+            self._await_leaving(ns, state, s.state_timeout_s,
+                                f"after controlword 0x{cw:04X} ({name}, transition {number})",
+                                target)
+            if state == "fault":
+                ns.emcy_code = None
+        raise HardwareError(f"{ns.where}: not 'operation enabled' after {_MAX_STEPS} "
+                            "state-machine transitions")
+
+    def _await_leaving(self, ns: _NodeState, state: str, timeout_s: float, why: str,
+                       expected: str) -> None:
+        deadline = time.monotonic() + timeout_s
         while True:
-            # The state machine takes several SDO round trips per drive: keep the host's
-            # heartbeat going, or a drive waiting its turn trips its watchdog (set before
-            # enabling) on a slow bus or a busy computer and faults before it is enabled.
-            self._feed_host_heartbeat()
-            sw = self._sdo_read(ns, 0x6041, 0, "<H")
-            state = cia402_state(sw)
-            if state in targets:
-                with self._lock:  # fresher than the last TPDO until the next SYNC
-                    ns.statusword = sw
+            sw, now_state = self._read_state(ns)
+            if now_state != state:
+                return
+            if time.monotonic() > deadline:
+                raise HardwareError(f"{ns.where} stays in '{state}' (statusword 0x{sw:04X}) "
+                                    f"{why}, expected '{expected}' within {timeout_s:.1f} s")
+            time.sleep(0.002)
+
+    def _velocity_radps(self, ns: _NodeState) -> float:
+        units = self._sdo_read(ns, 0x606C, 0, "<i")
+        return units / ns.wheel.velocity_units_per_radps
+
+    def _at_standstill(self, ns: _NodeState) -> bool:
+        return abs(self._velocity_radps(ns)) <= self.settings.standstill_radps
+
+    def _await_standstill(self, ns: _NodeState) -> None:
+        """Wait until a drive in quick stop active stands still or leaves that state."""
+        timeout = self.settings.stop_timeout_s
+        deadline = time.monotonic() + timeout
+        while True:
+            sw, state = self._read_state(ns)
+            if state != "quick stop active" or self._at_standstill(ns):
                 return
             if time.monotonic() > deadline:
                 raise HardwareError(
-                    f"CiA 402 {ns.label} drive (node {ns.wheel.node_id}) stays in '{state}' "
-                    f"(statusword 0x{sw:04X}) instead of '{targets[0]}'")
-            time.sleep(0.002)
+                    f"{ns.where} still turns at {self._velocity_radps(ns):.2f} rad/s in 'quick "
+                    f"stop active' (statusword 0x{sw:04X}) after {timeout:.1f} s, expected "
+                    "standstill; its power stays on while it turns")
+            time.sleep(0.005)
+
+    def _finish_stop(self, ns: _NodeState) -> None:
+        """After quick stop: wait for standstill; where the drive holds, switch power off."""
+        s = self.settings
+        deadline = time.monotonic() + s.stop_timeout_s
+        while True:
+            sw, state = self._read_state(ns)
+            if state == "operation enabled":  # the quick stop has not reached it: again
+                self._sdo_write(ns, 0x6040, 0, "<H", CW_QUICK_STOP)
+            elif state != "quick stop active":
+                return  # no longer driving: switch on disabled (its own fallback) or a fault
+            elif self._at_standstill(ns):  # quick-stop codes 5..8 hold here: transition 12
+                self._sdo_write(ns, 0x6040, 0, "<H", CW_DISABLE_VOLTAGE)
+                ns.controlword = CW_DISABLE_VOLTAGE
+                self._await_leaving(ns, state, s.state_timeout_s,
+                                    "after controlword 0x0000 (disable voltage, transition 12)",
+                                    "switch on disabled")
+                return
+            if time.monotonic() > deadline:
+                raise HardwareError(
+                    f"{ns.where} still turns at {self._velocity_radps(ns):.2f} rad/s in "
+                    f"'{state}' (statusword 0x{sw:04X}) {s.stop_timeout_s:.1f} s after quick "
+                    "stop, expected standstill; its power stays on while it turns")
+            time.sleep(0.005)
 
     def _send_rpdo(self, ns: _NodeState, controlword: int, velocity: int, network: Any) -> None:
         try:

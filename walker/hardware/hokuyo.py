@@ -22,6 +22,10 @@ that sync, unwrapped across the 24-bit rollover, and never later than the arriva
 sensor clock runs fast the offset is pulled back; a slow sensor clock makes stamps older by its
 drift, about 0.4 s per hour at 100 ppm, until the next reconnect re-syncs).
 
+Counters: a scan that arrives but fails its checksum or has the wrong length is a bad frame;
+dropped frames are the scans missing from the sensor's timestamp sequence, not counting the
+rejected ones, which did arrive (SPEC 11.1, resolution 6).
+
 Ranges to `LaserScan` (CONTRACTS units): mm / 1000 -> m. Values below DMIN are error codes:
 0 ("possibly beyond 22 m" on URG models) and 1 ("no object in range" on UTM/UST models) are no
 return -> inf; any other code is an invalid reading -> NaN. Readings beyond `range_max_m`
@@ -282,6 +286,17 @@ def ranges_to_metres(raw_mm: NDArray[np.int64], dmin_mm: int,
     return metres
 
 
+def missing_scans(gap_ms: float, period_ms: float, rejected: int = 0) -> int:
+    """Scans the sensor sent that never arrived, from the timestamp gap between two good ones.
+
+    `rejected` scans did arrive between them (bad checksum or length): they are counted as bad
+    frames, not as dropped ones (SPEC 11.1, resolution 6).
+    """
+    if gap_ms <= 1.5 * period_ms:
+        return 0
+    return max(0, round(gap_ms / period_ms) - 1 - rejected)
+
+
 class _LinkLost(Exception):
     """The session ended (disconnect or stall); reconnect."""
 
@@ -528,6 +543,14 @@ class HokuyoLidar:
         sensor_ms = unwrap.update(decode_scip(msg.lines[0]))
         return (t_send + t_recv) / 2.0 - sensor_ms / 1000.0, unwrap
 
+    @staticmethod
+    def _scan_ranges(msg: ScipMessage, n_beams: int) -> NDArray[np.int64] | None:
+        """The scan's ranges, or None when it lacks its timestamp or has the wrong length."""
+        if not msg.lines or len(msg.lines[0]) != 4:
+            return None
+        ranges = decode_ranges(b"".join(msg.lines[1:]))
+        return ranges if ranges.size == n_beams else None
+
     def _stream(self, sock: socket.socket, splitter: ScipSplitter, pending: deque[bytes],
                 geometry: ScipGeometry, offset_s: float, unwrap: TimestampUnwrapper) -> None:
         s = self.settings
@@ -541,6 +564,7 @@ class HokuyoLidar:
         period_ms = geometry.scan_period_s * 1000.0
         last_scan = time.monotonic()
         last_ms: int | None = None
+        rejected = 0  # scans rejected since the last good one: they arrived, so not dropped
         while not self._stop.is_set():
             while pending:
                 raw = pending.popleft()
@@ -551,23 +575,22 @@ class HokuyoLidar:
                     msg = parse_message(raw)
                 except ScipChecksumError:
                     self._bad += 1
+                    rejected += 1
                     continue
                 if msg.status == "00":
                     continue  # the MD acknowledgement
                 if msg.status != "99":
                     raise HardwareError(f"{self._where}: scan stream reports status "
                                         f"{msg.status} ({scip_status_message('MD', msg.status)})")
-                if not msg.lines or len(msg.lines[0]) != 4:
+                ranges = self._scan_ranges(msg, n_beams)
+                if ranges is None:
                     self._bad += 1
-                    continue
-                ranges = decode_ranges(b"".join(msg.lines[1:]))
-                if ranges.size != n_beams:
-                    self._bad += 1
+                    rejected += 1
                     continue
                 sensor_ms = unwrap.update(decode_scip(msg.lines[0]))
-                if last_ms is not None and sensor_ms - last_ms > 1.5 * period_ms:
-                    self._dropped += round((sensor_ms - last_ms) / period_ms) - 1
-                last_ms = sensor_ms
+                if last_ms is not None:
+                    self._dropped += missing_scans(sensor_ms - last_ms, period_ms, rejected)
+                last_ms, rejected = sensor_ms, 0
                 stamp = offset_s + sensor_ms / 1000.0
                 if stamp > received:  # measured before it arrived: the sensor clock is ahead
                     offset_s -= stamp - received

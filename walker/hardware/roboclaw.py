@@ -1,22 +1,32 @@
 """Rear-wheel drive through a RoboClaw in packet serial mode: our own codec over pyserial (SPEC 11).
 
-Packet serial (Basicmicro RoboClaw user manual, "Packet Serial"): the host sends
+Packet serial (Basicmicro "RoboClaw Series User Manual", "Packet Serial"; the same framing as
+Basicmicro's own Python library `basicmicro`):
 
-    address (0x80..0x87), command, data..., CRC16 (big-endian)
+- A write command is `address (0x80..0x87), command, data..., CRC16` and is acknowledged with
+  the single byte 0xFF.
+- A read command is only `address, command`: no CRC. The controller answers at once with its
+  data and a CRC16 computed over the request's address and command followed by the answer's
+  data. Bytes after the command byte are the start of the next packet for every unit on the
+  line, so a read must not carry a CRC (SPEC 11.1, resolution 1).
 
-with multi-byte values big-endian and the CRC-16/CCITT as the manual computes it (poly 0x1021,
-init 0, no reflection: the XMODEM variant) over address, command and data. A write command is
-acknowledged with the single byte 0xFF. A read command is answered with its data and a CRC16
-computed over the request's address and command followed by the answer's data. The RoboClaw
-ignores a packet with a bad CRC (no answer), so a missing or corrupted answer is retried.
+Multi-byte values are big-endian; the CRC is CRC-16/CCITT as the manual computes it (poly
+0x1021, init 0, no reflection: the XMODEM variant). The RoboClaw ignores a write with a bad
+CRC (no answer), so a missing or corrupted answer is retried.
 
 Commands used:
 
     37  mixed speed: M1 then M2 signed speeds, int32 each, quadrature pulses per second (qpps)
     35 / 36  speed of M1 / M2 alone (emulator and `set_speed` only)
     78  read encoder counters: M1 and M2 counts, uint32 each (wrapping)
-    90  read status: uint32 of error (low 16 bits) and warning (high 16 bits) flags
+    90  read status: uint32, error flags in the low 16 bits, warning flags in the high 16 bits
     14  set serial timeout: uint8 in 0.1 s; with no valid packet for that long the motors stop
+
+Status (command 90): the error bits are the manual's table plus the two main-battery errors
+that Basicmicro's library defines and the manual's table leaves out (0x4000 main battery low,
+0x8000 main battery high, latched with hysteresis), so every bit of the low half is an error.
+Firmware that answers command 90 with a 16-bit status (an older layout, other bit
+meanings) is detected and refused with a message that says so.
 
 Which motor channel drives which wheel, the direction of each and the encoder counts per wheel
 revolution are configuration.
@@ -46,7 +56,9 @@ CMD_MIXED_SPEED = 37
 CMD_READ_ENCODERS = 78
 CMD_READ_STATUS = 90
 
-# Status bits of command 90 (current firmware, 32-bit); the low half are errors that stop a motor.
+# Status bits of command 90 (current firmware, 32-bit). Errors (low half) stop the motors on the
+# controller itself; walker reports them as a fault and stops too. Names after the manual's
+# table; 0x4000 and 0x8000 after Basicmicro's library (ERROR_MBATLOW, ERROR_MBATHIGH_HYST).
 STATUS_ERRORS = {
     0x0001: "emergency stop",
     0x0002: "temperature error",
@@ -62,7 +74,11 @@ STATUS_ERRORS = {
     0x0800: "M2 position error limit",
     0x1000: "M1 current error",
     0x2000: "M2 current error",
+    0x4000: "main battery voltage low",
+    0x8000: "main battery voltage high (latched)",
 }
+# Warnings (high half): the manual's names, then Basicmicro's library for the bits the manual's
+# table does not list.
 STATUS_WARNINGS = {
     0x00010000: "M1 over-current",
     0x00020000: "M2 over-current",
@@ -70,7 +86,18 @@ STATUS_WARNINGS = {
     0x00080000: "main battery voltage low",
     0x00100000: "temperature",
     0x00200000: "temperature 2",
+    0x00400000: "S4 signal triggered",
+    0x00800000: "S5 signal triggered",
+    0x01000000: "speed error limit",
+    0x02000000: "position error limit",
+    0x04000000: "M1 position",
+    0x08000000: "M2 position",
+    0x10000000: "CAN",
+    0x20000000: "boot",
+    0x40000000: "M1 over-regeneration",
+    0x80000000: "M2 over-regeneration",
 }
+STATUS_BYTES = 4
 
 
 def crc16_ccitt(data: bytes | bytearray, crc: int = 0) -> int:
@@ -83,15 +110,26 @@ def crc16_ccitt(data: bytes | bytearray, crc: int = 0) -> int:
 
 
 def encode_packet(address: int, command: int, data: bytes = b"") -> bytes:
-    """A complete host-to-RoboClaw packet with its CRC."""
+    """A complete host-to-RoboClaw write packet with its CRC."""
     body = bytes([address, command]) + data
     return body + struct.pack(">H", crc16_ccitt(body))
 
 
+def encode_read(address: int, command: int) -> bytes:
+    """A read request: address and command only (the manual's `Send: [Address, Cmd]`)."""
+    return bytes([address, command])
+
+
 def describe_status(status: int) -> str | None:
-    """Text of the error bits of a command-90 status word, or None when no error is set."""
+    """Text of the error bits (low half) of a command-90 status word, or None when none is set."""
     errors = [text for bit, text in STATUS_ERRORS.items() if status & bit]
     return ", ".join(errors) if errors else None
+
+
+def describe_warnings(status: int) -> str | None:
+    """Text of the warning bits (high half) of a command-90 status word, or None."""
+    warnings = [text for bit, text in STATUS_WARNINGS.items() if status & bit]
+    return ", ".join(warnings) if warnings else None
 
 
 @dataclass(frozen=True)
@@ -257,8 +295,12 @@ class RoboClawDrive:
                               stamp_s=stamp)
 
     def read_status(self) -> int:
-        """The raw 32-bit status word (command 90): errors low, warnings high."""
-        return int(struct.unpack(">I", self._read_command(CMD_READ_STATUS, 4))[0])
+        """The raw 32-bit status word (command 90): errors low, warnings high.
+
+        Raises:
+            HardwareError: no valid answer, or a 16-bit status from older firmware.
+        """
+        return int(struct.unpack(">I", self._read_command(CMD_READ_STATUS, STATUS_BYTES))[0])
 
     def fault(self) -> str | None:
         """Error flags of the controller (command 90) or a lost link, or None.
@@ -273,6 +315,11 @@ class RoboClawDrive:
             return str(exc)
         return f"{self._where}: {text}" if text else None
 
+    def warnings(self) -> str | None:
+        """Warning flags of the controller (command 90, high half), or None; they do not stop."""
+        text = describe_warnings(self.read_status())
+        return f"{self._where}: warning: {text}" if text else None
+
     def set_watchdog(self, timeout_s: float) -> None:
         """Serial timeout (command 14): motors stop when no valid packet comes for `timeout_s`.
 
@@ -284,13 +331,12 @@ class RoboClawDrive:
         self._write_command(CMD_SET_SERIAL_TIMEOUT, bytes([tenths]))
 
     # ---- transactions ----------------------------------------------------------------------
-    def _exchange(self, command: int, data: bytes, answer_len: int, crc: bool) -> bytes:
+    def _exchange(self, packet: bytes, answer_len: int, crc: bool) -> bytes:
         """Send a packet and return a complete, CRC-checked answer, retrying lost ones."""
         ser = self._serial
         if ser is None:
             raise HardwareError(f"{self._where}: not open")
-        packet = encode_packet(self.settings.address, command, data)
-        head = packet[:2]
+        command = packet[1]
         tries = self.settings.retries + 1
         problem = "no answer"
         with self._lock:
@@ -301,38 +347,58 @@ class RoboClawDrive:
                     answer = self._read_exact(ser, answer_len)
                 except Exception as exc:  # noqa: BLE001 - pyserial raises several types
                     raise HardwareError(f"{self._where}: serial link lost: {exc}") from None
-                if answer is None:
+                if len(answer) < answer_len:
+                    if crc:
+                        self._refuse_short_answer(packet[:2], answer, answer_len - 2)
                     self.timeouts += 1
                     problem = "no answer"
                     continue
-                if crc:
-                    body, received = answer[:-2], struct.unpack(">H", answer[-2:])[0]
-                    if crc16_ccitt(head + body) != received:
-                        self.crc_errors += 1
-                        problem = "answers with a bad CRC"
-                        continue
+                if not crc:
+                    return answer
+                body, received = answer[:-2], struct.unpack(">H", answer[-2:])[0]
+                if crc16_ccitt(packet[:2] + body) == received:
                     return body
-                return answer
+                self.crc_errors += 1
+                problem = "answers with a bad CRC"
         raise HardwareError(f"{self._where}: {problem} to command {command} after {tries} "
                             "tries; check the baud rate, packet serial mode and address")
 
-    def _read_exact(self, ser: Any, n: int) -> bytes | None:
+    def _refuse_short_answer(self, head: bytes, answer: bytes, expected: int) -> None:
+        """Raise if a too-short answer is a complete, CRC-valid answer of another length.
+
+        That is firmware speaking another layout (command 90 with the 16-bit status of older
+        firmware), not a lost byte: retrying cannot help, and the bits would mean other things.
+        """
+        if len(answer) < 3 or crc16_ccitt(head + answer[:-2]) != \
+                struct.unpack(">H", answer[-2:])[0]:
+            return
+        got = len(answer) - 2
+        if head[1] == CMD_READ_STATUS:
+            raise HardwareError(
+                f"{self._where}: answers command 90 (read status) with a {got}-byte status "
+                f"instead of {expected} bytes: older firmware with another status layout; "
+                "update the RoboClaw firmware (Basicmicro Motion Studio)")
+        raise HardwareError(f"{self._where}: answers command {head[1]} with {got} data bytes "
+                            f"instead of {expected}; check the firmware version")
+
+    def _read_exact(self, ser: Any, n: int) -> bytes:
+        """Up to `n` bytes: fewer when the reply timeout passes first."""
         deadline = time.monotonic() + self.settings.reply_timeout_s
         buf = bytearray()
-        while len(buf) < n:
-            if time.monotonic() > deadline:
-                return None
+        while len(buf) < n and time.monotonic() <= deadline:
             buf.extend(ser.read(n - len(buf)))
         return bytes(buf)
 
     def _write_command(self, command: int, data: bytes) -> None:
-        answer = self._exchange(command, data, 1, crc=False)
+        packet = encode_packet(self.settings.address, command, data)
+        answer = self._exchange(packet, 1, crc=False)
         if answer[0] != ACK:
             raise HardwareError(f"{self._where}: command {command} answered 0x{answer[0]:02X} "
                                 "instead of the 0xFF acknowledgement")
 
     def _read_command(self, command: int, n: int) -> bytes:
-        return self._exchange(command, b"", n + 2, crc=True)
+        packet = encode_read(self.settings.address, command)
+        return self._exchange(packet, n + 2, crc=True)
 
 
 def _clamp_i32(value: int) -> int:

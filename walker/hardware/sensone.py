@@ -17,6 +17,12 @@ Sources: Bota Systems' `bota_serial_example.py` (their python_interface examples
 bit field `DataStatus` of Bota's serial C++ driver, and a check against the vendor's own
 `bota-driver` 1.1.16 reading our emulator's frames (tests/hardware).
 
+Start-up (SPEC 11.1, resolution 3): the sensor reboots when its port is opened and ignores
+commands until it has booted, which it announces with a line `App Init` (Bota's serial example
+waits for it; the vendor driver waits 3 s before `C`). `open()` therefore sends `C` and resends
+it every `command_retry_s` (at once when `App Init` arrives) until it is acknowledged, for up to
+`boot_timeout_s` (3 s by default). A sensor that did not reboot answers the first `C`.
+
 Configuration subset (ASCII, each command acknowledged with `r,0,<letter>,0`, `r,1,...` is a
 refusal): `C` enter config mode (streaming stops); `c,<temp_comp>,<calibration>,<format>,<baud>`
 communication setup (format 0 = binary, baud code 4 = 460800); `f,<sinc>,<chop>,<fast>,
@@ -48,6 +54,7 @@ FRAME_HEADER = 0xAA
 FRAME_LEN = 37
 PAYLOAD_LEN = 34
 SINC_TICK_S = 19.53125e-6
+BOOT_DONE = b"App Init"  # the sensor's last boot message (Bota's serial example waits for it)
 
 STATUS_APP_TOO_SLOW = 0x1
 STATUS_OVERRANGE = 0x2
@@ -188,7 +195,10 @@ class SensONESettings:
         temperature_compensation: the `c` command's temperature compensation flag.
         use_calibration: stream calibrated N / N·m (False streams raw counts, flagged raw).
         baud_code: the `c` command's baud code (0 9600, 1 57600, 2 115200, 3 230400, 4 460800).
-        reply_timeout_s: how long to wait for each acknowledgement, s.
+        reply_timeout_s: how long to wait for each acknowledgement after the first, s.
+        boot_timeout_s: how long `C` is resent until the sensor, booting after the port
+            opened, acknowledges it, s (the vendor driver waits 3 s).
+        command_retry_s: resend period of `C` while the sensor boots, s.
         read_timeout_s: serial read timeout of the reader thread, s (bounds `close()`).
     """
 
@@ -202,6 +212,8 @@ class SensONESettings:
     use_calibration: bool = True
     baud_code: int = 4
     reply_timeout_s: float = 1.0
+    boot_timeout_s: float = 3.0
+    command_retry_s: float = 0.25
     read_timeout_s: float = 0.02
 
     def __post_init__(self) -> None:
@@ -210,7 +222,8 @@ class SensONESettings:
                               f"got {self.sinc_length!r}")
         if self.baud_code not in (0, 1, 2, 3, 4):
             raise ConfigError(f"sensone.baud_code must be 0..4, got {self.baud_code!r}")
-        for name in ("baudrate", "reply_timeout_s", "read_timeout_s"):
+        for name in ("baudrate", "reply_timeout_s", "boot_timeout_s", "command_retry_s",
+                     "read_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"sensone.{name} must be > 0, got {getattr(self, name)!r}")
 
@@ -283,7 +296,8 @@ class SensONEReader:
         try:
             if s.configure:
                 self._period_us = s.sample_period_s * 1e6
-                self._command("C", "C")
+                self._command("C", "C", window_s=s.boot_timeout_s,
+                              resend_every_s=s.command_retry_s)
                 self._command(f"c,{int(s.temperature_compensation)},{int(s.use_calibration)},"
                               f"0,{s.baud_code}", "c")
                 self._command(f"f,{s.sinc_length},{int(s.chop_enable)},{int(s.fast_enable)},"
@@ -396,16 +410,30 @@ class SensONEReader:
             self._offset = (0.0,) * 6
 
     # ---- internals -------------------------------------------------------------------------
-    def _command(self, command: str, letter: str) -> bytes:
-        """Send one ASCII command, wait for its acknowledgement, return bytes that followed it."""
+    def _command(self, command: str, letter: str, *, window_s: float | None = None,
+                 resend_every_s: float | None = None) -> bytes:
+        """Send one ASCII command, wait for its acknowledgement, return bytes that followed it.
+
+        Args:
+            command, letter: the command line and the letter its acknowledgement names.
+            window_s: wait for the acknowledgement this long (default `reply_timeout_s`), s.
+            resend_every_s: resend this often, and as soon as the sensor prints `App Init`
+                (it ignored what came while it booted); None sends once.
+        """
         ser = self._serial
         ok, refused = f"r,0,{letter},0".encode(), f"r,1,{letter}".encode()
+        window = self.settings.reply_timeout_s if window_s is None else window_s
+        sent, booted = 0, False
         try:
-            ser.write(command.encode("ascii") + b"\n")
-            ser.flush()
             seen = bytearray()
-            deadline = time.monotonic() + self.settings.reply_timeout_s
+            deadline = time.monotonic() + window
+            next_send = time.monotonic()
             while time.monotonic() < deadline:
+                if time.monotonic() >= next_send and (sent == 0 or resend_every_s):
+                    ser.write(command.encode("ascii") + b"\n")
+                    ser.flush()
+                    sent += 1
+                    next_send = time.monotonic() + (resend_every_s or window)
                 seen.extend(ser.read(max(1, ser.in_waiting)))
                 at = seen.find(ok)
                 if at >= 0:
@@ -413,6 +441,11 @@ class SensONEReader:
                 if refused in seen:
                     raise HardwareError(f"{self.name} on {self.port} refused the configuration "
                                         f"command {command!r}")
+                at = seen.find(BOOT_DONE)
+                if at >= 0:  # booted just now: what it ignored so far must be sent again
+                    booted = True
+                    del seen[: at + len(BOOT_DONE)]
+                    next_send = time.monotonic()
                 if len(seen) > 8192:  # a streaming sensor before 'C': keep only the tail
                     del seen[:-64]
         except HardwareError:
@@ -420,9 +453,11 @@ class SensONEReader:
         except Exception as exc:  # noqa: BLE001 - pyserial raises several unrelated types
             raise HardwareError(f"{self.name}: serial error on {self.port} while sending "
                                 f"{command!r}: {exc}") from None
+        boot = "" if resend_every_s is None else \
+            f" (sent {sent} times; {'App Init seen' if booted else 'no App Init seen'})"
         raise HardwareError(f"{self.name} on {self.port} did not acknowledge {command!r} within "
-                            f"{self.settings.reply_timeout_s:.1f} s; check that it is a gen0 "
-                            "SensONE, powered, and at the configured baud rate")
+                            f"{window:.1f} s{boot}; check that it is a gen0 SensONE, powered, "
+                            f"and at {self.settings.baudrate} baud")
 
     def _reader(self) -> None:
         ser = self._serial

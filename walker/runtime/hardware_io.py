@@ -166,7 +166,9 @@ def build_drive(profile: RobotProfile) -> WheelDrive:
         CiA402Settings(interface=c.interface, channel=c.channel, bitrate=c.bitrate,
                        host_node_id=c.host_node_id, sync_period_s=c.sync_period_s,
                        heartbeat_period_s=c.heartbeat_period_s,
-                       heartbeat_timeout_s=c.heartbeat_timeout_s))
+                       heartbeat_timeout_s=c.heartbeat_timeout_s,
+                       quick_stop_option_code=c.quick_stop_option_code,
+                       shutdown_option_code=c.shutdown_option_code))
 
 
 class HardwareIO:

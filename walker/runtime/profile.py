@@ -161,6 +161,9 @@ class CiA402Profile:
         left_direction, right_direction: +1 or -1 so that positive rolls forward.
         host_node_id: node id of this computer's heartbeat (the drives' watchdog).
         sync_period_s, heartbeat_period_s, heartbeat_timeout_s: bus timing, s.
+        quick_stop_option_code: 0x605A written to each drive, 1..8 (SPEC 11.1: 2 = quick-stop
+            ramp, then power off; 5..8 hold zero speed instead), or null to keep the drive's.
+        shutdown_option_code: 0x605B, 0 (power off at once) or 1 (ramp first), or null.
     """
 
     interface: str = "socketcan"
@@ -176,6 +179,16 @@ class CiA402Profile:
     sync_period_s: float = 0.01
     heartbeat_period_s: float = 0.1
     heartbeat_timeout_s: float = 0.35
+    quick_stop_option_code: int | None = 2
+    shutdown_option_code: int | None = 1
+
+    def __post_init__(self) -> None:
+        if self.quick_stop_option_code not in (None, *range(1, 9)):
+            raise ConfigError(f"quick_stop_option_code must be 1..8 or null (0 lets the wheels "
+                              f"coast), got {self.quick_stop_option_code!r}")
+        if self.shutdown_option_code not in (None, 0, 1):
+            raise ConfigError(f"shutdown_option_code must be 0, 1 or null, got "
+                              f"{self.shutdown_option_code!r}")
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,8 @@ drive:
     left_direction: 1
     right_direction: -1  # mirrored motor
     host_node_id: 127
+    quick_stop_option_code: 2  # 0x605A: stop on the quick-stop ramp, then power off (SPEC 11.1)
+    shutdown_option_code: 1    # 0x605B: a Shutdown ramps down before the power goes off
 
 geometry:
   wheel_radius_m: 0.10

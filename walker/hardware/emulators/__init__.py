@@ -12,7 +12,8 @@ Each emulator speaks its device's wire protocol on a local transport, so that th
 They are used by `walker run --emulate` (`walker.runtime.emulation` starts the devices of
 `worlds/robots/emulated.yaml` in the process), by the hardware tests and by the benchmarks.
 Each one runs in a daemon thread, is bounded in time (it stops itself after `max_lifetime_s`)
-and offers fault injection. They are written independently of the drivers (own CRC and
-encoders) so that a codec bug in a driver does not cancel out. They use the standard library
+and offers fault injection. They are written from the vendors' documents, independently of the
+drivers (own CRC, encoders, framing and state machines; they import nothing from the drivers),
+so that a codec bug in a driver does not cancel out (SPEC 11.1). They use the standard library
 and numpy only, except `cia402`. Importing this package imports no emulator.
 """

@@ -6,6 +6,12 @@ metres for steps 0..1080, inf = no return, NaN = measurement error); the default
 synthetic rectangular room. One client at a time; a new connection replaces the old one, as on
 the sensor.
 
+Scans are stamped with their slot on a fixed 25 ms grid (the sensor's clock at the scan's
+scheduled time), as a sensor whose mirror turns at constant speed stamps them. When the
+emulator's thread falls more than a period behind (a loaded machine), the scans of the slots it
+missed are lost, as on a sensor whose output cannot keep up, and counted in `scans_skipped`; so
+the gaps a client sees in the stamps are exactly the skipped and stalled slots.
+
 Faults: `one_byte_writes` (every byte in its own TCP segment), `coalesce_next(n)` (two scans in
 one write), `corrupt_next(n)` (a bad checksum on a data line), `stall(s)`, `disconnect()`,
 `reject_connections(n)` (accept and close at once) and `fail_with_status(code)` (a hardware
@@ -119,6 +125,7 @@ class ScipEmulator(ThreadedEmulator):
         self.connection_times: list[float] = []
         self.commands: list[str] = []
         self.scans_sent = 0
+        self.scans_skipped = 0
 
     # ---- control -------------------------------------------------------------------------
     def _close_transport(self) -> None:
@@ -148,8 +155,10 @@ class ScipEmulator(ThreadedEmulator):
         with self._lock:
             self._fail_status = status
 
-    def sensor_ms(self) -> int:
-        return int(self._start_ms + (time.monotonic() - self._t0) * 1000.0) % (1 << 24)
+    def sensor_ms(self, at: float | None = None) -> int:
+        """The sensor's 24-bit millisecond clock now, or at monotonic time `at`."""
+        t = time.monotonic() if at is None else at
+        return int(self._start_ms + (t - self._t0) * 1000.0) % (1 << 24)
 
     # ---- protocol --------------------------------------------------------------------------
     def _send(self, conn: socket.socket, data: bytes) -> None:
@@ -203,9 +212,9 @@ class ScipEmulator(ThreadedEmulator):
             return line + b"\n" + ok + b"\n", cmd
         return line + b"\n" + status("0E") + b"\n", None
 
-    def _scan_message(self, md: bytes, corrupt: bool) -> bytes:
+    def _scan_message(self, md: bytes, corrupt: bool, slot: float) -> bytes:
         start, end, cluster = int(md[2:6]), int(md[6:10]), max(1, int(md[10:12]))
-        t_ms = self.sensor_ms()
+        t_ms = self.sensor_ms(slot)
         ranges = np.asarray(self.scan_source(time.monotonic() - self._t0), dtype=float)
         values = encode_ranges_mm(ranges[start - AMIN : end - AMIN + 1])
         if cluster > 1:  # the sensor reports the nearest echo of each cluster
@@ -243,7 +252,7 @@ class ScipEmulator(ThreadedEmulator):
                 else:
                     if conn is not None:
                         conn.close()
-                    conn, md, rx = new, None, bytearray()
+                    conn, md, rx, held = new, None, bytearray(), None  # no old scans for it
                     conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             try:
                 if conn is not None and conn in readable:
@@ -272,9 +281,12 @@ class ScipEmulator(ThreadedEmulator):
                 now = time.monotonic()
                 if conn is None or md is None or now < next_scan:
                     continue
+                slot = next_scan
                 next_scan += PERIOD_S
-                if next_scan < now:
-                    next_scan = now + PERIOD_S
+                if next_scan < now:  # more than a period late: the slots passed are lost
+                    lost = math.floor((now - next_scan) / PERIOD_S) + 1
+                    self.scans_skipped += lost
+                    next_scan += lost * PERIOD_S
                 with self._lock:
                     if now < self._stall_until:
                         continue
@@ -289,7 +301,7 @@ class ScipEmulator(ThreadedEmulator):
                     code = fail.encode()
                     self._send(conn, md + b"\n" + code + line_checksum(code) + b"\n\n")
                     continue
-                message = self._scan_message(md, corrupt)
+                message = self._scan_message(md, corrupt, slot)
                 if hold:  # keep it back: it goes out together with the next one
                     held = message
                     continue

@@ -7,6 +7,12 @@ bytes) and the ASCII configuration subset the drivers use: `C` (config mode), `c
 `r,0,<cmd>,0`. Commands may come bare (as in the vendor's Python example) or LF-terminated
 (as the vendor's C++ driver sends them).
 
+Boot: after power-on (`start()`) or `reboot()` the sensor needs `boot_delay_s` to boot. Until
+then it ignores every byte it receives and sends nothing; then it prints its boot messages,
+the last of which is the line `App Init` (what Bota's serial example waits for), and streams if
+its stored configuration is in run mode. The real sensor reboots when its USB port is opened;
+here the test decides when (`reboot()`), and the default boot delay is 0.
+
 The driver opens `emulator.port` (the pty's slave path) like a real `/dev/ttyUSB0`.
 """
 
@@ -58,7 +64,13 @@ class SensONEEmulator(PtyEmulator):
         temperature_c: reported temperature, °C.
         start_timestamp_us: first sensor timestamp, µs (wraps at 2**32).
         streaming: start in run mode (a powered sensor streams with its stored config).
+        boot_delay_s: time from power-on (or `reboot()`) to `App Init`, s; commands that
+            arrive before are ignored (the real sensor takes up to about 3 s).
         max_lifetime_s: the emulator thread stops itself after this, s.
+
+    Attributes:
+        commands: commands understood, in order (not those ignored while booting).
+        ignored_bytes: bytes received while booting, dropped unread.
     """
 
     thread_name = "sensone-emulator"
@@ -67,12 +79,16 @@ class SensONEEmulator(PtyEmulator):
                  force_n: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  torque_nm: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  temperature_c: float = 25.0, start_timestamp_us: int = 0,
-                 streaming: bool = True, max_lifetime_s: float = 30.0) -> None:
+                 streaming: bool = True, boot_delay_s: float = 0.0,
+                 max_lifetime_s: float = 30.0) -> None:
         self._period_s = 1.0 / rate_hz
         self._wrench = (*force_n, *torque_nm)
         self._temperature = temperature_c
         self._timestamp_us = start_timestamp_us
         self._running_mode = streaming
+        self._stored_streaming = streaming
+        self._boot_delay_s = boot_delay_s
+        self._boot_until: float | None = None  # set at power-on (the thread's start)
         self._max_lifetime_s = max_lifetime_s
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -88,6 +104,7 @@ class SensONEEmulator(PtyEmulator):
         self._drop = 0
         self._status = 0
         self.commands: list[str] = []
+        self.ignored_bytes = 0
         self.frames_sent = 0
         self.frames_written_at: dict[int, float] = {}  # sensor timestamp -> monotonic write time
         self.record_write_times = False
@@ -121,6 +138,19 @@ class SensONEEmulator(PtyEmulator):
         """Skip `n` frames on the wire while the sensor clock advances."""
         with self._lock:
             self._drop += n
+
+    def reboot(self, boot_delay_s: float | None = None) -> None:
+        """Restart the firmware (as when the port is opened): silent for the boot delay, then
+        `App Init` and the stored mode."""
+        with self._lock:
+            delay = self._boot_delay_s if boot_delay_s is None else boot_delay_s
+            self._boot_until = time.monotonic() + delay
+            self._running_mode = self._stored_streaming
+
+    @property
+    def booting(self) -> bool:
+        until = self._boot_until
+        return until is None or time.monotonic() < until
 
     @property
     def in_run_mode(self) -> bool:
@@ -169,16 +199,37 @@ class SensONEEmulator(PtyEmulator):
                 continue
             del buf[:1]  # unknown byte
 
+    def _boot_step(self, rx: bytearray, announced: bool) -> bool:
+        """While booting drop what arrives; once booted, print `App Init` once.
+
+        Returns whether the boot messages are out (the sensor is up).
+        """
+        if self.booting:
+            self.ignored_bytes += len(rx)
+            rx.clear()
+            return False
+        if not announced:
+            self._write(b"\r\nBota Systems SensONE\r\nApp Init\r\n")
+        return True
+
     def _run(self) -> None:
         deadline = time.monotonic() + self._max_lifetime_s
+        if self._boot_until is None:  # power-on
+            self.reboot()
+        boot_until = self._boot_until
+        announced = False
         next_frame = time.monotonic()
         rx = bytearray()
         while not self._stop.is_set() and time.monotonic() < deadline:
-            timeout = max(0.0, next_frame - time.monotonic())
+            timeout = max(0.0, min(next_frame - time.monotonic(), 0.01))
             got = self._read_into(rx, timeout)
             if got is None:
                 return
-            if got:
+            if self._boot_until != boot_until:  # rebooted: announce again when up
+                boot_until, announced = self._boot_until, False
+            up = self._boot_step(rx, announced)
+            announced = announced or up
+            if up and got:
                 self._handle_commands(rx)
             now = time.monotonic()
             if now < next_frame:
@@ -190,7 +241,7 @@ class SensONEEmulator(PtyEmulator):
             with self._lock:
                 stamp = self._timestamp_us & 0xFFFFFFFF
                 self._timestamp_us += period_us
-                if not self._running_mode or now < self._stall_until:
+                if not up or not self._running_mode or now < self._stall_until:
                     continue
                 if self._drop > 0:
                     self._drop -= 1
