@@ -43,7 +43,8 @@ def parse_pose(text: str) -> Pose2D:
 
 
 def render(report: PlanReport, console: Console) -> None:
-    """Rich tables: the decision, then the clusters of each level."""
+    """Rich tables: the decision, then the clusters of each level and of the tight-space
+    level (SPEC 6.1)."""
     d = report.to_json()
     head = Table(title=f"walker plan: {report.map_path}", show_header=False)
     head.add_column(style="cyan")
@@ -82,11 +83,16 @@ def render(report: PlanReport, console: Console) -> None:
     for col in ("level R (m)", "paths", "free", "phi_C (deg)", "span (m)", "kappa (1/m)",
                 "kappa min..max"):
         table.add_column(col, justify="right")
-    for lv in report.plan.levels:
+    levels = [(f"{lv.radius_m:g}", lv) for lv in report.plan.levels]
+    if report.tight is not None:
+        used = ("followed" if report.plan.narrow else "consulted" if report.plan.tight
+                else "not needed")
+        levels.append((f"tight {report.tight.radius_m:g} ({used})", report.tight))
+    for label, lv in levels:
         if not lv.clusters:
-            table.add_row(f"{lv.radius_m:g}", str(lv.n_paths), str(lv.n_free), "-", "-", "-", "-")
+            table.add_row(label, str(lv.n_paths), str(lv.n_free), "-", "-", "-", "-")
         for i, c in enumerate(lv.clusters):
-            table.add_row(f"{lv.radius_m:g}" if i == 0 else "", str(lv.n_paths) if i == 0 else "",
+            table.add_row(label if i == 0 else "", str(lv.n_paths) if i == 0 else "",
                           str(lv.n_free) if i == 0 else "",
                           f"{math.degrees(c.phi_rad) + 0.0:+.1f}",
                           f"{c.span_m:.2f}", f"{c.kappa:+.3f}",
@@ -96,8 +102,8 @@ def render(report: PlanReport, console: Console) -> None:
 
 def plan(
     map_: Annotated[str, typer.Option("--map", "-m", help="Map YAML path, or a shipped map name "
-                                      "(open_hall, straight_wall, t_junction, crossroads, "
-                                      "doorway, lab, corridor_obstacles).")],
+                                      "(open_hall, t_junction, doorway, lab, bathroom, ... "
+                                      "listed in worlds/README.md).")],
     pose: Annotated[str, typer.Option(help="Robot pose in the map: X,Y,YAW (m, m, rad; or "
                                       "e.g. 45deg).")],
     u_d: Annotated[float, typer.Option("--u-d", help="Desired linear speed u_d, m/s.")] = 0.0,

@@ -88,9 +88,54 @@ CORRIDOR_BOXES: tuple[Rect, ...] = (
 # --- corridor_end: a 1.8 m corridor closed by an end wall (walking into a dead end).
 DEAD_END_CORRIDOR: Rect = (0.0, -0.9, 8.0, 0.9)  # free 8 m x 1.8 m; end wall face at x = 8
 
+# --- corridor: a plain 2 m corridor, for people walking towards the rollator (SPEC 15).
+PLAIN_CORRIDOR: Rect = (0.0, -1.0, 20.0, 1.0)  # free 20 m x 2 m, centre line y = 0
+
 # --- pillar: a hall with one pillar on the x axis, straight ahead of a robot at the origin.
 PILLAR_HALL: Rect = (-2.0, -5.0, 12.0, 5.0)  # free 14 m x 10 m
 PILLAR: Rect = (4.0, -0.15, 4.3, 0.15)  # 0.3 m square, its face towards the origin at x = 4
+
+# --- Tight spaces (SPEC 6.1). Clear door widths: 0.8 m is the accessible minimum (ISO 21542,
+# ADA 404.2.3: 32 in), 0.9 m the common interior door (a 0.9 m leaf leaves about 0.8 m; the
+# `doorway` map's 0.9 m is a generous frame). Room sizes follow Neufert's Architects' Data.
+DOOR_80_WIDTH_M = 0.8  # doorway_80: the doorway map with the accessible-minimum opening
+
+# narrow_corridor: a 1.0 m hallway (a dwelling's minimum is 0.9-1.0 m) between two rooms.
+NARROW_ROOM_A: Rect = (-4.0, -2.0, 0.0, 2.0)
+NARROW_CORRIDOR: Rect = (0.0, -0.5, 6.0, 0.5)  # free 6 m x 1.0 m, centre line y = 0
+NARROW_ROOM_B: Rect = (6.0, -2.0, 10.0, 2.0)
+
+# bathroom: a 2.4 m x 2.6 m bathroom entered from a hallway through a 0.8 m door, with a
+# shower (0.9 m square, glass screen), a WC (0.4 m x 0.7 m pan and cistern) and a basin on a
+# pedestal (0.5 m x 0.4 m); the user walks to the WC, which has 1.2 m clear in front.
+BATH_HALL: Rect = (-3.0, -0.6, 0.0, 1.6)  # hallway, free 3 m x 2.2 m
+BATH_ROOM: Rect = (0.2, -1.0, 2.6, 1.6)  # the bathroom, free 2.4 m x 2.6 m
+BATH_DOOR: Rect = (0.0, 0.0, 0.2, 0.8)  # 0.8 m door through the 0.2 m wall at x = 0..0.2
+BATH_FIXTURES: tuple[Rect, ...] = (
+    (1.7, 0.7, 2.6, 1.6),  # shower, far corner
+    (2.0, -1.0, 2.6, -0.6),  # WC against the far wall (pan towards -x), y -1.0..-0.6
+    (0.2, -1.0, 0.7, -0.6),  # basin pedestal by the door wall
+)
+
+# kitchen: a galley kitchen, two 0.6 m deep counters with a 1.2 m aisle (Neufert's minimum
+# between counters), 3.6 m long, entered through a 0.9 m door from a living room.
+KITCHEN_LIVING: Rect = (-4.0, -2.0, 0.0, 2.0)
+KITCHEN_DOOR: Rect = (0.0, -0.45, 0.2, 0.45)
+KITCHEN_GALLEY: Rect = (0.2, -1.2, 3.8, 1.2)  # counters fill y beyond +-0.6
+KITCHEN_COUNTERS: tuple[Rect, ...] = (
+    (0.2, 0.6, 3.8, 1.2),
+    (0.2, -1.2, 3.8, -0.6),
+)
+
+# office: a 4 m x 3.5 m office; a 1.6 m x 0.8 m desk and a 1.2 m x 0.45 m cabinet leave a
+# 1.0 m passage to the window side, entered through a 0.9 m door.
+OFFICE_CORRIDOR: Rect = (-3.0, -1.0, 0.0, 1.0)
+OFFICE_DOOR: Rect = (0.0, -0.45, 0.2, 0.45)
+OFFICE_ROOM: Rect = (0.2, -1.75, 4.2, 1.75)
+OFFICE_FURNITURE: tuple[Rect, ...] = (
+    (1.6, -1.75, 2.4, -0.15),  # desk, its long side along x = 1.6..2.4, y -1.75..-0.15
+    (1.6, 0.85, 2.05, 1.75),  # cabinet against the top wall: 1.0 m passage y -0.15..0.85
+)
 
 
 @dataclass(frozen=True)
@@ -175,13 +220,17 @@ def crossroads() -> Layout:
 
 
 def doorway() -> Layout:
+    return _doorway(DOOR_WIDTH_M)
+
+
+def _doorway(width_m: float) -> Layout:
     half_room = ROOM_SIZE_M / 2
     room_a = (DOOR_WALL_X_M - ROOM_SIZE_M, -half_room, DOOR_WALL_X_M, half_room)
     room_b_x0 = DOOR_WALL_X_M + WALL_THICKNESS_M
     room_b = (room_b_x0, -half_room, room_b_x0 + ROOM_SIZE_M, half_room)
     divider = (DOOR_WALL_X_M, -half_room, room_b_x0, half_room)
-    jamb_low = DOOR_CENTRE_Y_M - DOOR_WIDTH_M / 2
-    jamb_high = DOOR_CENTRE_Y_M + DOOR_WIDTH_M / 2
+    jamb_low = DOOR_CENTRE_Y_M - width_m / 2
+    jamb_high = DOOR_CENTRE_Y_M + width_m / 2
     wall_below = (DOOR_WALL_X_M, -half_room, room_b_x0, jamb_low)
     wall_above = (DOOR_WALL_X_M, jamb_high, room_b_x0, half_room)
     # The divider's footprint counts as inside so the outer walls enclose both rooms at once.
@@ -207,8 +256,33 @@ def corridor_end() -> Layout:
     return Layout(free=(DEAD_END_CORRIDOR,))
 
 
+def corridor() -> Layout:
+    return Layout(free=(PLAIN_CORRIDOR,))
+
+
 def pillar() -> Layout:
     return Layout(free=(PILLAR_HALL,), obstacles=(PILLAR,))
+
+
+def doorway_80() -> Layout:
+    return _doorway(DOOR_80_WIDTH_M)
+
+
+def narrow_corridor() -> Layout:
+    return Layout(free=(NARROW_ROOM_A, NARROW_CORRIDOR, NARROW_ROOM_B))
+
+
+def bathroom() -> Layout:
+    return Layout(free=(BATH_HALL, BATH_DOOR, BATH_ROOM), obstacles=BATH_FIXTURES)
+
+
+def kitchen() -> Layout:
+    return Layout(free=(KITCHEN_LIVING, KITCHEN_DOOR, KITCHEN_GALLEY),
+                  obstacles=KITCHEN_COUNTERS)
+
+
+def office() -> Layout:
+    return Layout(free=(OFFICE_CORRIDOR, OFFICE_DOOR, OFFICE_ROOM), obstacles=OFFICE_FURNITURE)
 
 
 MAPS: dict[str, Callable[[], Layout]] = {
@@ -220,7 +294,13 @@ MAPS: dict[str, Callable[[], Layout]] = {
     "lab": lab,
     "corridor_obstacles": corridor_obstacles,
     "corridor_end": corridor_end,
+    "corridor": corridor,
     "pillar": pillar,
+    "doorway_80": doorway_80,
+    "narrow_corridor": narrow_corridor,
+    "bathroom": bathroom,
+    "kitchen": kitchen,
+    "office": office,
 }
 
 

@@ -23,7 +23,9 @@ EXPECTED = [
     ("doorway", "-1.0,0,0", "normal"),
     ("doorway", "-1.0,2.0,0", "assistive"),
     ("corridor_obstacles", "1.0,0,0", "normal"),
-    ("corridor_obstacles", "6.5,0,0", "idle"),
+    # The levels see no cluster past the boxes (thesis: idle); the tight level's passage is
+    # followed (SPEC 6.1).
+    ("corridor_obstacles", "6.5,0,0", "assistive"),
     # omega_d = 0.1 gives phi_h = 0.12, which makes the near cluster at +0.22 rad the closer
     # one in the lab, but the user's own arc is free for 4 m: Assistive does not engage
     # (SPEC 13), the state is Normal.
@@ -49,8 +51,12 @@ def test_plan_json_contract_on_every_shipped_map(map_name, pose, state):
         for c in lv["clusters"]:
             assert set(c) >= {"phi_rad", "span_m", "kappa", "kappa_min", "kappa_max"}
     assert set(d["command"]) == {"u_cmd", "omega_cmd"}
-    # Idle caps the forward speed at 0.02 m/s (SPEC 13).
-    assert d["requested"]["u_cmd"] == pytest.approx(0.02 if d["state"] == "idle" else 0.4)
+    # Idle caps the forward speed at 0.02 m/s (SPEC 13), a tight-space passage at 0.3 m/s
+    # (SPEC 6.1).
+    narrow = d["tight"] is not None and d["tight"]["narrow"]
+    assert d["requested"]["u_cmd"] == pytest.approx(
+        0.02 if d["state"] == "idle" else 0.3 if narrow else 0.4)
+    assert narrow == ((map_name, pose) in {("corridor_obstacles", "6.5,0,0")})
     # The command is the request unless the shield limits it (SPEC 12: fronts 0.08 m from the
     # wall in open_hall at 9.2 and straight_wall at 1.2 get no forward speed).
     shield = d["shield"]

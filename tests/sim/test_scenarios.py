@@ -30,7 +30,8 @@ def test_the_shipped_set_is_complete():
     assert {f"{m}-{s}" for m in movements for s in ("slow", "medium", "fast")} <= names
     assert {"wall-diagonal", "wall-diagonal-torque", "t-junction-left", "t-junction-right",
             "near-wall", "crossroads-left", "crossroads-right", "crossroads-straight",
-            "doorway", "lab-run", "corridor-obstacles", "slip-patch"} <= names
+            "doorway-90", "doorway-80", "corridor-100", "bathroom", "kitchen", "office",
+            "lab-run", "corridor-obstacles", "slip-patch"} <= names
     assert find_scenario("t-junction").name == "t-junction-left"
 
 
@@ -153,7 +154,7 @@ def test_near_wall_idle_then_turn_in_place():
 
 
 @pytest.mark.parametrize("name", ["crossroads-left", "crossroads-right", "crossroads-straight",
-                                  "doorway", "lab-run", "corridor-obstacles"])
+                                  "doorway-80", "bathroom", "lab-run", "corridor-obstacles"])
 def test_beyond_the_thesis(name):
     o = run(name).outcome
     assert o.success, o.failures

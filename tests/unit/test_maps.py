@@ -16,8 +16,9 @@ from walker.errors import MapError
 from walker.world.maps import OccupancyMap, load_map, save_map, shipped_map, shipped_map_names
 from walker.worlds import build_maps
 
-SHIPPED = ["corridor_end", "corridor_obstacles", "crossroads", "doorway", "lab", "open_hall",
-           "pillar", "straight_wall", "t_junction"]
+SHIPPED = ["bathroom", "corridor", "corridor_end", "corridor_obstacles", "crossroads", "doorway",
+           "doorway_80", "kitchen", "lab", "narrow_corridor", "office", "open_hall", "pillar",
+           "straight_wall", "t_junction"]
 
 
 def write_pgm(path: Path, rows: list[list[int]], maxval: int = 255, ascii_: bool = False,
@@ -543,9 +544,27 @@ GEOMETRY = {
                            ((4.3, 0.09), "free"), ((4.3, 0.11), "occ"), ((8.3, -0.11), "occ"),
                            ((8.3, -0.09), "free"), ((12.3, 0.11), "occ"), ((15.99, 0.0), "free"),
                            ((16.01, 0.0), "occ")],
+    "corridor": [((0.01, 0.0), "free"), ((-0.01, 0.0), "occ"), ((19.99, 0.0), "free"),
+                 ((20.01, 0.0), "occ"), ((8.0, 0.99), "free"), ((8.0, 1.01), "occ"),
+                 ((8.0, -0.99), "free"), ((8.0, -1.01), "occ"), ((8.0, 1.21), "unknown")],
     "corridor_end": [((1.0, 0.0), "free"), ((7.99, 0.0), "free"), ((8.01, 0.0), "occ"),
                      ((4.0, 0.89), "free"), ((4.0, 0.91), "occ"), ((4.0, -0.91), "occ"),
                      ((0.01, 0.0), "free"), ((-0.01, 0.0), "occ"), ((4.0, 1.11), "unknown")],
+    "doorway_80": [((2.1, 0.39), "free"), ((2.1, 0.41), "occ"), ((2.1, -0.39), "free"),
+                   ((2.1, -0.41), "occ"), ((1.99, 1.0), "free"), ((2.21, 1.0), "free")],
+    "narrow_corridor": [((3.0, 0.49), "free"), ((3.0, 0.51), "occ"), ((3.0, -0.51), "occ"),
+                        ((-0.01, 1.0), "free"), ((0.01, 0.6), "occ"), ((6.01, 1.0), "free"),
+                        ((9.99, 0.0), "free"), ((10.01, 0.0), "occ")],
+    "bathroom": [((0.1, 0.01), "free"), ((0.1, -0.01), "occ"), ((0.1, 0.79), "free"),
+                 ((0.1, 0.81), "occ"), ((1.0, -0.5), "free"), ((2.01, -0.61), "occ"),
+                 ((1.99, -0.8), "free"), ((1.71, 0.71), "occ"), ((1.69, 0.71), "free"),
+                 ((0.69, -0.61), "occ"), ((0.71, -0.8), "free"), ((2.61, 0.0), "occ")],
+    "kitchen": [((2.0, 0.59), "free"), ((2.0, 0.61), "occ"), ((2.0, -0.61), "occ"),
+                ((0.1, 0.44), "free"), ((0.1, 0.46), "occ"), ((3.79, 0.0), "free"),
+                ((3.81, 0.0), "occ")],
+    "office": [((2.0, -0.14), "free"), ((2.0, -0.16), "occ"), ((1.8, 0.84), "free"),
+               ((1.8, 0.86), "occ"), ((2.1, 1.0), "free"), ((0.1, 0.44), "free"),
+               ((0.1, 0.46), "occ"), ((4.19, 0.0), "free"), ((4.21, 0.0), "occ")],
     "pillar": [((0.0, 0.0), "free"), ((3.99, 0.0), "free"), ((4.01, 0.0), "occ"),
                ((4.29, 0.14), "occ"), ((4.31, 0.0), "free"), ((4.15, 0.16), "free"),
                ((4.15, -0.16), "free"), ((11.99, 0.0), "free"), ((12.01, 0.0), "occ"),

@@ -186,9 +186,11 @@ class TightConfig:
     cluster, with no minimum span. A cluster is a passage (not open floor) only if blocked paths
     flank it on both sides in the cone and the lidar sees through it at least `see_through_m`, and
     `see_beyond_m` beyond the nearest return beside it in the cone. It is followed when the
-    levels see no cluster, or when the user's arc is blocked, no cluster of the levels lies
-    within `intent_window_rad` of the intention and the passage does; the robot then guides the
-    user through it at most at `max_speed_mps`.
+    levels see no cluster, or when no cluster of the levels lies within `intent_window_rad` of
+    the intention and the passage does; the robot then guides the
+    user through it at most at `max_speed_mps`. Where no path is free to its end (a galley's
+    end wall, a WC ahead), paths clear for at least `approach_reach_m` and flanked on both sides
+    are an approach, followed the same way up to where the shield stops.
     """
 
     enabled: bool = True
@@ -199,7 +201,8 @@ class TightConfig:
     margin_m: float = 0.05
     c_sep: int = 2
     see_through_m: float = 2.5
-    see_beyond_m: float = 1.0
+    see_beyond_m: float = 0.5
+    approach_reach_m: float = 0.6
     intent_window_rad: float = 0.35
     max_speed_mps: float = 0.3
 
@@ -207,7 +210,8 @@ class TightConfig:
         _positive("tight", radius_m=self.radius_m, endpoint_spacing_m=self.endpoint_spacing_m,
                   sample_step_m=self.sample_step_m, max_speed_mps=self.max_speed_mps)
         _non_negative("tight", margin_m=self.margin_m, see_through_m=self.see_through_m,
-                      see_beyond_m=self.see_beyond_m, intent_window_rad=self.intent_window_rad)
+                      see_beyond_m=self.see_beyond_m, approach_reach_m=self.approach_reach_m,
+                      intent_window_rad=self.intent_window_rad)
         if not (0 < self.phi_max_rad < math.pi / 2):
             raise ConfigError(f"tight.phi_max_rad must be in (0, pi/2), got {self.phi_max_rad!r}")
         if not (isinstance(self.c_sep, int) and self.c_sep >= 1):
@@ -313,6 +317,9 @@ class ShieldConfig:
     defaults enclose the simulated i-Walk frame, handles and grips (`walker.sim.rollator_params`).
     Braking model: after `latency_s` (sensing to command) and `drive_lag_s` (the drives'
     velocity loop) the base slows at `brake_decel_mps2` and `brake_alpha_radps2`.
+    Margins: `clearance_margin_m` for motion that translates, `turn_margin_m` for turning in
+    place, `narrow_margin_m` for translating through a tight-space passage (SPEC 6.1), which the
+    controller does at most at `TightConfig.max_speed_mps`.
     """
 
     enabled: bool = True
@@ -321,6 +328,7 @@ class ShieldConfig:
     footprint_half_width_m: float = 0.28
     clearance_margin_m: float = 0.10
     turn_margin_m: float = 0.04
+    narrow_margin_m: float = 0.05
     brake_decel_mps2: float = 1.0
     brake_alpha_radps2: float = 2.0
     latency_s: float = 0.05

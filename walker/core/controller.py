@@ -173,6 +173,7 @@ class Controller:
         self._plan: PlanResult | None = None
         self._last_scan_stamp: float | None = None
         self._yaw_since_plan = 0.0
+        self._in_passage = False
 
     def command_sent(self, command: Command) -> None:
         """Tell the controller what went to the drives after the runner's gates (a stale
@@ -220,7 +221,7 @@ class Controller:
         raw, chosen = self._classify(groups, levels, phi_h)
         arc_blocked = intention_blocked(levels, phi_h, cfg.states.assist_horizon_m)
         openings = [c for g in groups for c in g]
-        tight, passage = self._passage(grid, openings, raw, arc_blocked, phi_h, blind)
+        tight, passage = self._passage(grid, openings, raw, phi_h, blind)
         if passage is not None:
             # SPEC 6.1: a narrow opening the levels cannot see, followed robot-guided (as in
             # Assistive) and slowly.
@@ -255,20 +256,26 @@ class Controller:
                                 narrow=narrow)
         return self._plan
 
-    def _passage(self, grid: LocalGrid, openings: list[Cluster], raw: State, arc_blocked: bool,
-                 phi_h: float, blind: bool) -> tuple[LevelResult | None, Cluster | None]:
+    def _passage(self, grid: LocalGrid, openings: list[Cluster], raw: State, phi_h: float,
+                 blind: bool) -> tuple[LevelResult | None, Cluster | None]:
         """The tight level (when consulted) and the passage to follow, if any (SPEC 6.1)."""
         tg, tight = self.tight_geometry, self.config.tight
         if tg is None or blind:
             return None, None
         window = tight.intent_window_rad
-        if raw != "idle" and (not arc_blocked
-                              or any(abs(c.phi_rad - phi_h) <= window for c in openings)):
+        # Entering a passage needs the levels to offer no opening near the intention (the
+        # user's arc may still be free, through a gap too narrow for them); once in one,
+        # it is followed while it lasts, whatever the far level sees through it (a door seen
+        # from close by opens onto the room behind it).
+        if (raw != "idle" and not self._in_passage
+                and any(abs(c.phi_rad - phi_h) <= window for c in openings)):
             return None, None
-        level = plan_tight(tg, grid, tight)
+        level = plan_tight(tg, grid, tight, idle=raw == "idle")
         candidates = [c for c in level.clusters
                       if raw == "idle" or abs(c.phi_rad - phi_h) <= window]
-        return level, (closest_cluster(candidates, phi_h) if candidates else None)
+        passage = closest_cluster(candidates, phi_h) if candidates else None
+        self._in_passage = passage is not None
+        return level, passage
 
     def _classify(self, groups: tuple[tuple[Cluster, ...], ...],
                   levels: tuple[LevelResult, ...], phi_h: float) -> tuple[State, Cluster | None]:
@@ -357,7 +364,8 @@ class Controller:
             requested = Command(u_d, omega_d)
         else:
             mode, requested, ang = self.command_for(plan, u_d, omega_d)
-        shielded = self.shield.limit(requested, odometry, dt or 0.0, self.blind.blind)
+        shielded = self.shield.limit(requested, odometry, dt or 0.0, self.blind.blind,
+                                     narrow=plan is not None and plan.narrow)
         if shielded.blind and mode == "planner":
             mode = "blind"
         return Decision(mode, ang, requested, shielded, self.limiter.limit(shielded.command, dt))

@@ -19,9 +19,11 @@ is the braking rate of the path parameter. The largest lambda that stops within 
 
 which for a straight path is the familiar `v = a (-T + sqrt(T^2 + 2 d / a))`.
 
-* Margins: `clearance_margin_m` for any motion that translates; `turn_margin_m` for turning in
-  place, whose sweep at the corners is slow and which must stay possible in front of a wall
-  the robot has just stopped at (thesis experiment 4: the user turns in place in Idle).
+* Margins: `clearance_margin_m` for any motion that translates (`narrow_margin_m` while the
+  controller guides through a tight-space passage at its capped speed, SPEC 6.1);
+  `turn_margin_m` for turning in place, whose sweep at the corners is slow and which must stay
+  possible in front of a wall the robot has just stopped at (thesis experiment 4: the user
+  turns in place in Idle).
 * A point already inside the margin may not come closer: a motion whose first sample reduces
   its distance to the footprint is stopped; moving away from it is allowed.
 * When the path is blocked (the robot would creep below `turn_in_place_speed`), turning in
@@ -309,8 +311,10 @@ class MotionShield:
         now = map_points_in_robot(np.array([[odometry.x_m, odometry.y_m]]), Pose2D(x0, y0, th0))
         return map_points_in_robot(self._points, Pose2D(now[0, 0], now[0, 1], dth))
 
-    def limit(self, cmd: Command, odometry: Odometry, dt: float, blind: bool) -> ShieldResult:
-        """The command after the shield (see the module doc for the rules)."""
+    def limit(self, cmd: Command, odometry: Odometry, dt: float, blind: bool,
+              narrow: bool = False) -> ShieldResult:
+        """The command after the shield (see the module doc for the rules); `narrow`: the
+        controller guides through a tight-space passage (SPEC 6.1), with its own margin."""
         cfg = self.config
         if not cfg.enabled:
             return ShieldResult(cmd, "off", 1.0, math.inf, math.inf, math.inf, blind)
@@ -337,7 +341,8 @@ class MotionShield:
                 return ShieldResult(cmd, "clear", 1.0, math.inf, math.inf, clearance, blind)
             return ShieldResult(Command(0.0, 0.0), gate, 0.0, 0.0, math.inf, clearance, blind)
 
-        margin = cfg.turn_margin_m if u == 0.0 else cfg.clearance_margin_m
+        margin = (cfg.turn_margin_m if u == 0.0
+                  else cfg.narrow_margin_m if narrow else cfg.clearance_margin_m)
         lam, tau_c = self._scale(u, w, margin)
         out = Command(lam * u, lam * w)
         reason = gate or ("clear" if lam >= 1.0 else "limited" if lam > 0 else "stop")

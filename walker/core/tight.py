@@ -17,10 +17,18 @@ which the levels judge), and the lidar sees through
 it at least `see_through_m`, and `see_beyond_m` further than the nearest return beside it in
 the cone (the door's jambs), so open floor before a wall is not taken for a passage.
 
-It is consulted when the levels see no cluster (Idle would follow), and when the user's arc is
-blocked (SPEC 13) while no cluster of the levels lies within `intent_window_rad` of the
-intention: a user walking at a door in a room, whose sides the levels see as openings. Then a
-passage within the window is followed. The controller guides the user along the cluster's
+Where no path is free to its end (the end wall of a galley, the WC a user walks up to), the
+paths clear for at least `approach_reach_m` form the clusters instead, kept only if blocked
+paths flank them on both sides (an approach into a narrow space), or whatever their sides when
+the levels see no cluster at all (inside a small room, where Idle would only let the user turn
+in place); they are followed the same way until the shield (SPEC 12) stops the robot before
+what is ahead.
+
+It is consulted when the levels see no cluster (Idle would follow), and when no cluster of the
+levels lies within `intent_window_rad` of the intention: a user walking at a door in a room,
+whose sides the levels see as openings (the user's own arc may be free, through a gap narrower
+than W_span). Then a passage within the window is followed, and kept while the tight level sees
+it, whatever the far level sees through the door. The controller guides the user along the cluster's
 centre path (robot control, as in Assistive) at most at `max_speed_mps`.
 """
 
@@ -138,8 +146,9 @@ def _beam(bearing: float, scan: LaserScan) -> float:
 def is_passage(tg: TightGeometry, first: int, last: int, scan: LaserScan | None,
                tight: TightConfig) -> bool:
     """Whether the free paths first..last are a passage the lidar sees through (module
-    docstring): blocked paths on both sides of them in the cone, and some beam towards their end points reads at least
-    `see_through_m` and `see_beyond_m` more than the nearest return beside them in the cone."""
+    docstring): blocked paths on both sides of them in the cone, and some beam towards their
+    end points reads at least `see_through_m` and `see_beyond_m` more than the nearest return
+    beside them in the cone."""
     if scan is None or first == 0 or last == tg.bundle.n_paths - 1:
         return False  # open on a side of the cone: open floor, not a gap between two sides
     n = scan.n_beams
@@ -164,8 +173,10 @@ def is_passage(tg: TightGeometry, first: int, last: int, scan: LaserScan | None,
     return through >= max(tight.see_through_m, nearest + tight.see_beyond_m)
 
 
-def plan_tight(tg: TightGeometry, grid: LocalGrid, tight: TightConfig) -> LevelResult:
-    """The tight level's free paths and its clusters that see through (SPEC 6.1)."""
+def plan_tight(tg: TightGeometry, grid: LocalGrid, tight: TightConfig,
+               idle: bool = False) -> LevelResult:
+    """The tight level's free paths and its passages or approaches (SPEC 6.1); `idle`: the
+    levels see no cluster at all, so an approach need not be flanked (a small room)."""
     b = tg.bundle
     cells = grid.obstacle_cells[tg.near[grid.obstacle_cells]]
     if cells.size:
@@ -179,4 +190,10 @@ def plan_tight(tg: TightGeometry, grid: LocalGrid, tight: TightConfig) -> LevelR
         for first, last in group_free_paths(free, tight.c_sep)
         if is_passage(tg, first, last, grid.scan, tight)
     ]
+    if not clusters and grid.scan is not None:
+        # An approach: nothing free to its end, but room ahead between two sides.
+        clusters = [make_cluster(first, last, b.phis_rad, b.radius_m)
+                    for first, last in group_free_paths(reach >= tight.approach_reach_m,
+                                                        tight.c_sep)
+                    if idle or (first > 0 and last < b.n_paths - 1)]
     return LevelResult(b.radius_m, b.phis_rad, reach, free, tuple(clusters))

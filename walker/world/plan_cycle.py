@@ -14,8 +14,10 @@ from typing import Any
 from walker.core.config import WalkerConfig
 from walker.core.controller import Controller, Decision, PlanResult
 from walker.core.messages import Command, LaserScan, Odometry, Pose2D
+from walker.core.record import LevelResult
 from walker.core.shared_control import AngularCommand, damping_for
 from walker.core.shield import ShieldResult
+from walker.core.tight import plan_tight
 from walker.errors import InputError
 from walker.world.maps import OccupancyMap, load_map, shipped_map
 from walker.world.raycast import cast_scan, lidar_pose_in_map
@@ -37,31 +39,21 @@ class PlanReport:
     command: Command
     damping_ns_per_m: float
     decision: Decision
+    tight: LevelResult | None = None
+    """The tight-space level at this pose (the plan's own if it was consulted)."""
 
     def to_json(self) -> dict[str, Any]:
-        """The CONTRACTS.md `walker plan --json` object (extra keys allowed)."""
+        """The CONTRACTS.md `walker plan --json` object (extra keys allowed). `tight` is the
+        tight-space level (SPEC 6.1), computed for the report even when the controller did not
+        consult it (`consulted`), with `narrow` when the robot follows one of its clusters."""
         sel = self.plan.selected
         q = self.plan.quality
         return {
             "state": self.plan.state,
-            "levels": [
-                {
-                    "radius_m": lv.radius_m,
-                    "n_paths": lv.n_paths,
-                    "n_free": lv.n_free,
-                    "clusters": [
-                        {
-                            "phi_rad": c.phi_rad,
-                            "span_m": c.span_m,
-                            "kappa": c.kappa,
-                            "kappa_min": c.kappa_min,
-                            "kappa_max": c.kappa_max,
-                        }
-                        for c in lv.clusters
-                    ],
-                }
-                for lv in self.plan.levels
-            ],
+            "levels": [level_json(lv) for lv in self.plan.levels],
+            "tight": None if self.tight is None else {
+                **level_json(self.tight), "consulted": self.plan.tight is not None,
+                "narrow": self.plan.narrow},
             "selected": None
             if sel is None
             else {
@@ -87,6 +79,18 @@ class PlanReport:
                           "omega_cmd": self.decision.requested.omega_radps},
             "shield": shield_json(self.decision.shield),
         }
+
+
+def level_json(lv: LevelResult) -> dict[str, Any]:
+    """One planning level: its paths, free paths and clusters."""
+    return {
+        "radius_m": lv.radius_m,
+        "n_paths": lv.n_paths,
+        "n_free": lv.n_free,
+        "clusters": [{"phi_rad": c.phi_rad, "span_m": c.span_m, "kappa": c.kappa,
+                      "kappa_min": c.kappa_min, "kappa_max": c.kappa_max}
+                     for c in lv.clusters],
+    }
 
 
 def shield_json(r: ShieldResult) -> dict[str, Any]:
@@ -159,6 +163,11 @@ def plan_on_map(
     plan = controller.plan(scan, phi_h, now_s=0.0)
     decision = controller.decide(plan, u_d, omega_d, Odometry(0.0), dt=None)
     angular, command = decision.angular, decision.command
+    tight = plan.tight
+    if tight is None and controller.tight_geometry is not None:
+        # Shown whether or not the controller needed it.
+        tight = plan_tight(controller.tight_geometry, plan.grid, config.tight,
+                           idle=plan.raw_state == "idle")
     return PlanReport(
         map_path=path,
         occ_map=occ_map,
@@ -172,4 +181,5 @@ def plan_on_map(
         command=command,
         damping_ns_per_m=damping_for(plan.state, config.damping),
         decision=decision,
+        tight=tight,
     )

@@ -1,4 +1,4 @@
-# Beyond the thesis: crossroads, a doorway, a corridor with obstacles, the lab.
+# Beyond the thesis: crossroads, a corridor with obstacles, the lab (doors and rooms: tight.yaml).
 scenarios:
   - name: crossroads-left
     description: "4-way crossing, take the left arm"
@@ -29,14 +29,6 @@ scenarios:
     user: {kind: walker, speed_mps: 0.5, waypoints: [[6.0, 0.0]]}
     goals: *cross_goals
     success: {states_include: [observing], exit: straight_exit}
-
-  - name: doorway
-    description: "walk at a 0.9 m door: narrower than the 0.8 m cluster span plus inflation, so the planner stops the user safely in front of it"
-    map: doorway
-    start: [-3.0, 0.0, 0.0]
-    duration_s: 16.0
-    user: {kind: walker, speed_mps: 0.5, waypoints: [[5.0, 0.0]]}
-    success: {states_include: [idle], max_speed_in_idle_mps: 0.1}
 
   - name: lab-run
     description: "from the Experiments Space through the opening into the Test-Drive Space, with the lab's static map fused into the local grid"
