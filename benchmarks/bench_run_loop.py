@@ -23,6 +23,10 @@ Configurations: the defaults (cycles aligned 1 ms after the F/T frames' arrival 
 switch interval 0.5 ms) and, for comparison, without alignment and with Python's default 5 ms
 switch interval.
 
+Both are measured in the same run as bare 100 Hz loops that do nothing (`time.sleep` to each
+deadline; and with the scheduler's spin before it), whose jitter is the machine's floor; the
+loop's own share of p99 jitter is its excess over the bare `time.sleep` loop.
+
 Run: `python benchmarks/bench_run_loop.py [--seconds S] [--same-process] [--json]`. Needs
 pyserial (the emulators are `walker.hardware.emulators`).
 """
@@ -104,6 +108,24 @@ def _pct(samples: list[float]) -> dict[str, float]:
             "max_ms": float(a.max()), "n": int(a.size)}
 
 
+def bare_sleep_loop(seconds: float, spin_s: float = 0.0) -> dict[str, Any]:
+    """A 100 Hz loop that does nothing: `time.sleep` to each absolute deadline (and, with
+    `spin_s`, the scheduler's busy wait for its last part). Its start jitter is the floor the
+    machine and the interpreter set; the control loop's excess over it is its own share."""
+    period, clock = 0.01, time.monotonic
+    t0 = clock() + period
+    jitter = []
+    for k in range(int(seconds / period)):
+        deadline = t0 + k * period
+        wait = deadline - clock() - spin_s
+        if wait > 0:
+            time.sleep(wait)
+        while clock() < deadline:
+            pass
+        jitter.append(clock() - deadline)
+    return {"jitter": _pct(jitter)}
+
+
 def bench(seconds: float, same_process: bool, loop_config: LoopConfig) -> dict[str, Any]:
     procs: list[Any] = []
     if same_process:
@@ -175,13 +197,24 @@ def main() -> None:
         "unaligned, switch 5 ms": LoopConfig(align_margin_s=None,
                                              switch_interval_s=sys.getswitchinterval()),
     }
+    spin = LoopConfig().spin_s
+    floors = {"bare time.sleep loop": bare_sleep_loop(args.seconds),
+              f"bare sleep + {spin * 1e3:g} ms spin": bare_sleep_loop(args.seconds, spin)}
     results = {name: bench(args.seconds, args.same_process, cfg) for name, cfg in configs.items()}
+    floor_p99 = floors["bare time.sleep loop"]["jitter"]["p99_ms"]
     if args.json:
         print(json.dumps({"same_process": args.same_process, "seconds": args.seconds,
-                          "results": results}, indent=2))
+                          "floors": floors, "results": results,
+                          "loop_share_of_p99_jitter_ms": {
+                              name: r["jitter"]["p99_ms"] - floor_p99
+                              for name, r in results.items()}}, indent=2))
         return
     where = "in this process" if args.same_process else "each in a process of its own"
     print(f"walker run loop, 100 Hz, {args.seconds:g} s per configuration, emulators {where}")
+    for name, f in floors.items():
+        p = f["jitter"]
+        print(f"{name:32s} jitter p50 {p['p50_ms']:7.3f} ms  p99 {p['p99_ms']:7.3f} ms  "
+              f"max {p['max_ms']:7.3f} ms")
     for name, r in results.items():
         print(f"\n{name}: {r['cycles']} cycles, {r['overruns']} overruns, "
               f"{r['ft_stale_events']} F/T stale events, max u_cmd {r['max_u_cmd_mps']:.2f} m/s")
@@ -189,6 +222,8 @@ def main() -> None:
             p = r[key]
             print(f"  {key:20s} p50 {p['p50_ms']:7.3f} ms  p99 {p['p99_ms']:7.3f} ms  "
                   f"max {p['max_ms']:7.3f} ms  (n={p['n']})")
+        print(f"  the loop's own share of p99 jitter (over the bare sleep loop): "
+              f"{r['jitter']['p99_ms'] - floor_p99:.3f} ms")
 
 
 if __name__ == "__main__":
