@@ -33,7 +33,7 @@ from walker.learn.recordings import load_recordings, write_csv
 from walker.learn.synthetic_recordings import synthesize_set
 
 MOVEMENTS = LINEAR_MOVEMENTS + ANGULAR_MOVEMENTS + ("l_curve_left",)
-TARGET_S = 2.0
+TARGET_S = 1.5
 
 
 def best_of(repeats: int, fn: Callable[[], object]) -> tuple[float, object]:
@@ -86,7 +86,7 @@ def main() -> None:
           f"J = {ang['inertia_kgm2']:.3f} kg·m², b_a = {ang['damping_nms']:.3f} N·m·s "
           "(true 24.03, 33.33, 4.15, 9.34)")
     print(f"walker identify --json, end to end (in-process): {t_cli:.3f} s "
-          f"(target < {TARGET_S:.0f} s: {'met' if t_cli < TARGET_S else 'NOT met'})")
+          f"(target < {TARGET_S:g} s: {'met' if t_cli < TARGET_S else 'NOT met'})")
     print(f"  load {len(recs)} CSV files:                     {t_load:.3f} s "
           f"({n_samples / t_load / 1e6:.2f} M samples/s)")
     print(f"  identify (prepare, fits, validation):     {t_fit:.3f} s "
