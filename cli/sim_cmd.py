@@ -149,7 +149,25 @@ def _safety_rows(d: dict) -> list[tuple[str, str]]:  # type: ignore[type-arg]
         ("max speed near obstacle",
          f"{d['max_speed_near_obstacle_mps']:.2f} m/s (within {NEAR_OBSTACLE_M:g} m for "
          f"{d['near_obstacle_time_s']:.1f} s)"),
+        *_people_rows(d),
     ]
+
+
+def _people_rows(d: dict) -> list[tuple[str, str]]:  # type: ignore[type-arg]
+    """People and deadlock (SPEC 15): the person rows only with people in the scene."""
+    rows = []
+    if d.get("people"):
+        rows += [
+            ("people", str(d["people"])),
+            ("person collisions", str(d["person_collisions"])),
+            ("min person clearance", clearance_text(
+                d["min_person_clearance_m"], d["min_person_clearance_beyond_search"],
+                d["clearance_search_m"])),
+        ]
+    if "max_stuck_s" in d:
+        rows.append(("stuck while pushing", f"longest {d['max_stuck_s']:.1f} s, in all "
+                                            f"{d['stuck_time_s']:.1f} s"))
+    return rows
 
 
 def summary_table(d: dict) -> Table:  # type: ignore[type-arg]
@@ -357,9 +375,10 @@ def _scenario_table(title: str, columns: tuple[str, ...], caption: str | None = 
 CLEARANCE_HEADER = "min\nclearance\n(m)"
 
 
-def battery_tables(rows, title: str) -> tuple[Table, Table]:  # type: ignore[no-untyped-def]
+def battery_tables(rows, title: str) -> tuple[Table, ...]:  # type: ignore[no-untyped-def]
     """Outcome and safety, one line per scenario each: two narrow tables rather than one
-    that wraps on an 80-column terminal."""
+    that wraps on an 80-column terminal; a third for people (SPEC 15) when any scenario has
+    them."""
     outcome = _scenario_table(
         title, ("success", "coll.", "gates", CLEARANCE_HEADER, "decision\nmed/p90 (s)", "RTF"),
         wrap=(CLEARANCE_HEADER,))
@@ -386,7 +405,18 @@ def battery_tables(rows, title: str) -> tuple[Table, Table]:  # type: ignore[no-
             f"{r.state_switches_per_min_median:.1f}/{r.state_switches_per_min_max:.1f}",
             f"{r.override_time_s:.1f}", f"{r.max_speed_near_obstacle_mps:.2f}",
         )
-    return outcome, safety
+    if not any(getattr(r, "people", 0) for r in rows):
+        return outcome, safety
+    people = _scenario_table(
+        "people", ("people", "person\ncoll.", "min person\nclearance (m)", "stuck max\n(s)"),
+        caption="person coll.: contacts with a person (summed); stuck max: the longest time "
+                "the user pushed while the rollator stood, before the exit (any run).")
+    for r in rows:
+        people.add_row(
+            r.scenario, str(r.people), str(r.person_collisions),
+            f"nothing within {r.clearance_search_m:g} m" if r.min_person_clearance_beyond_search
+            else f"{r.min_person_clearance_m:.3f}", f"{r.max_stuck_s:.1f}")
+    return outcome, safety, people
 
 
 def register(root: typer.Typer) -> None:

@@ -7,7 +7,9 @@ users, not for one script.
 A row aggregates its runs' JSON (`walker.sim.metrics` says what each metric means): counts and
 times are summed over the runs, the clearance is the smallest (with the runs' "nothing within
 the search radius" flag only when every run had it), the state-switch rate is given as median
-and maximum, the speed near obstacles as the maximum.
+and maximum, the speed near obstacles as the maximum. People (SPEC 15): person collisions are
+summed, the person clearance is the smallest (as the wall clearance), the stuck time the
+longest of any run.
 """
 
 from __future__ import annotations
@@ -88,6 +90,12 @@ class BatteryRow:
     max_speed_near_obstacle_mps: float = 0.0
     gate_stops: int = 0
     """Times a loop gate (stale F/T or lidar, hands off while moving) stopped the robot."""
+    people: int = 0
+    """People in the scene (the most of any run)."""
+    person_collisions: int = 0
+    min_person_clearance_m: float = CLEARANCE_SEARCH_M
+    min_person_clearance_beyond_search: bool = True
+    max_stuck_s: float = 0.0
 
     @property
     def success_rate(self) -> float:
@@ -130,6 +138,13 @@ def summarise(scenario: str, outs: Sequence[dict[str, Any]]) -> BatteryRow:
             max((o["max_speed_near_obstacle_mps"] for o in outs), default=0.0)),
         gate_stops=sum(o.get("gates", {}).get(g, 0) for o in outs
                        for g in ("ft_stale", "lidar_stale", "hands_off")),
+        people=max((o.get("people", 0) for o in outs), default=0),
+        person_collisions=sum(o.get("person_collisions", 0) for o in outs),
+        min_person_clearance_m=min((o.get("min_person_clearance_m", search) for o in outs),
+                                   default=search),
+        min_person_clearance_beyond_search=all(
+            o.get("min_person_clearance_beyond_search", True) for o in outs),
+        max_stuck_s=float(max((o.get("max_stuck_s", 0.0) for o in outs), default=0.0)),
     )
 
 

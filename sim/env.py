@@ -17,6 +17,10 @@ each time the hands take hold (SPEC 2, thesis 5.1.2).
 
 Randomness comes from one seed, split into the sensors', the user's and the grip offsets'
 streams: the same seed gives the same run, bit for bit.
+
+People and boxes that appear (SPEC 15, `walker.sim.people`, `walker.sim.obstacles`) move and
+appear in the engine's pre-step hooks; contacts with people are counted at the contact rate and
+the person clearance sampled with the wall clearance. A scenario without them adds nothing.
 """
 
 from __future__ import annotations
@@ -28,10 +32,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from walker.core.messages import Command, LaserScan, Odometry, Wrench
+from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.errors import ScenarioError
 from walker.sim.engine import EngineConfig, RateTimer, SimEngine
 from walker.sim.metrics import CLEARANCE_SEARCH_M
+from walker.sim.obstacles import AppearingObstacles, make_obstacles
+from walker.sim.people import SimPeople, check_people, make_people
 from walker.sim.rollator import GroundTruth, SimRollator
 from walker.sim.rollator_params import RollatorParams
 from walker.sim.scenario import Scenario
@@ -189,9 +195,12 @@ class SimEnv:
         self.user_clock_at_enable = user_clock_at_enable
         self.occ_map: OccupancyMap = load_map(resolve_map(scenario.map))
         check_start(scenario, self.occ_map, rollator or RollatorParams())
+        check_people(scenario, self.occ_map, rollator)
         self.clearance_search_m = clearance_search_m(scenario)
         self.engine: SimEngine | None = None
         self.robot: SimRollator | None = None
+        self.people: SimPeople | None = None
+        self.obstacles: AppearingObstacles | None = None
 
     # ---- lifecycle ---------------------------------------------------------------------------
     def reset(self, seed: int = 0) -> Observation:
@@ -231,7 +240,17 @@ class SimEnv:
         self.odometry: Odometry | None = None
         self.scan: LaserScan | None = None
         self.truth = robot.ground_truth()
+        # People and boxes that appear (SPEC 15): none, and no draw, without them.
+        self.people = make_people(engine, world, robot.body_id, robot.params, sc, root,
+                                  self._robot_motion)
+        self.obstacles = make_obstacles(engine, world, robot, sc.obstacles, self.people)
+        if self.people is not None:
+            robot.lidar.add_people(self.people)
         return self._observe(robot.poll())
+
+    def _robot_motion(self) -> tuple[Pose2D, float]:
+        """The robot's true pose and forward speed, as people see it."""
+        return self.truth.pose, self.truth.v_mps
 
     def close(self) -> None:
         if self.engine is not None:
@@ -301,11 +320,15 @@ class SimEnv:
             if contact and not self._in_contact:
                 self.collisions += 1
             self._in_contact = contact
+            if self.people is not None:
+                self.people.check_contacts()
         if self._observing and self._clearance_timer.due(t):
             self.last_clearance = robot.min_clearance(self.clearance_search_m)
             for k, v in zip(CLEARANCE_FIELDS, (t, self.last_clearance, self.truth.v_mps),
                             strict=True):
                 self.clearance[k].append(v)
+            if self.people is not None:
+                self.people.sample_clearance(t, self.truth.pose, self.clearance_search_m)
             tilt = robot.tilt_rad()
             if tilt > TIP_OVER_RAD and self.fault is None:
                 self.fault = (f"SimFault: the rollator tipped over at t={t:.2f} s (tilted "

@@ -44,7 +44,13 @@ from walker.sim.env import (
     SimEnv,
     occupied_points,
 )
-from walker.sim.metrics import SafetyMetrics, safety_metrics, sample_periods
+from walker.sim.metrics import (
+    PeopleMetrics,
+    SafetyMetrics,
+    people_metrics,
+    safety_metrics,
+    sample_periods,
+)
 from walker.sim.rollator import GroundTruth
 from walker.sim.rollator_params import RollatorParams, controller_config
 from walker.sim.scenario import Scenario
@@ -85,6 +91,7 @@ class Outcome:
     distance_m: float
     net_yaw_rad: float
     fault: str | None
+    people: PeopleMetrics = field(default_factory=PeopleMetrics)
 
     @property
     def collisions(self) -> int:
@@ -105,6 +112,9 @@ class RunResult:
         snapshots: controller records kept every SNAPSHOT_S and at state changes, with the
             true pose at that moment, for plots.
         clearance: the ground-truth clearance series, arrays named by `CLEARANCE_FIELDS`.
+        people: with people in the scene (SPEC 15), their track (`t`, `xy` (m, n, 2),
+            `walking` (m, n), at `walker.sim.people.TRACK_HZ`) and the person clearance
+            series (`clearance_t`, `clearance_m`); empty without.
     """
 
     scenario: Scenario
@@ -117,6 +127,7 @@ class RunResult:
     occ_map: OccupancyMap = field(repr=False)
     clearance: dict[str, NDArray[np.float64]] = field(default_factory=dict, repr=False)
     gates: dict[str, int] = field(default_factory=dict)
+    people: dict[str, NDArray[np.float64]] = field(default_factory=dict, repr=False)
 
     @property
     def real_time_factor(self) -> float:
@@ -135,6 +146,7 @@ class RunResult:
             # A run too short for the clock to tick has no measurable rate.
             "real_time_factor": rtf if math.isfinite(rtf) else None,
             **o.safety.to_json(),
+            **o.people.to_json(),
             "states_visited": list(o.states_visited),
             "time_in_state_s": o.time_in_state_s,
             "decision": o.decision,
@@ -226,7 +238,8 @@ class SimRun:
         book.gates = _gates(result.safety) if result is not None else {}
         outcome = evaluate(sc, trace, book, fault)
         return RunResult(sc, self.seed, float(book.t_end), wall, trace, tuple(book.snapshots),
-                         outcome, self.occ_map, book.clearance_arrays(), gates=book.gates)
+                         outcome, self.occ_map, book.clearance_arrays(), gates=book.gates,
+                         people=book.people_arrays())
 
 
 SIM_SAFETY = SafetyConfig(tare_s=TARE_S - 0.05)
@@ -253,6 +266,7 @@ def build_sim_loop(env: SimEnv, config: WalkerConfig, seed: int, *, log: Any | N
     static = occupied_points(env.occ_map) if sc.fuse_map else None
     controller = Controller(config, static_map_points_m=static)
     book = _Book(sc, env, io, controller, on_cycle)
+    book.log = log
     loop = ControlLoop(io, controller, safety=SIM_SAFETY, loop=SIM_LOOP, log=log,
                        on_armed=on_armed, on_cycle=book.cycle, clock=io.clock, sleep=io.sleep)
     return io, controller, loop, book
@@ -292,6 +306,9 @@ class _Book:
         self._last_state: str | None = None
         self._last_scan_stamp = math.nan
         self._draw: _GuiDrawer | None = None
+        self.log: Any | None = None
+        self._people_logged = 0  # track samples of the people already in the log
+        self.goal_reached_s: dict[str, float] = {}  # when each goal region was first entered
 
     @property
     def collisions(self) -> int:
@@ -300,6 +317,24 @@ class _Book:
     def clearance_arrays(self) -> dict[str, NDArray[np.float64]]:
         return self.env.clearance_arrays()
 
+    def people_arrays(self) -> dict[str, NDArray[np.float64]]:
+        """The people's track and clearance series (`RunResult.people`), empty without."""
+        people = self.env.people
+        if people is None:
+            return {}
+        c = people.clearance_arrays()
+        return {**people.track.arrays(), "clearance_t": c["t"], "clearance_m": c["clearance_m"]}
+
+    def _log_people(self) -> None:
+        """New samples of the people's track to the run log, as markers (SPEC 15)."""
+        people, log = self.env.people, self.log
+        if people is None or log is None or not hasattr(log, "people"):
+            return
+        track = people.track
+        for i in range(self._people_logged, len(track.t)):
+            log.people(track.t[i], track.xy[i], people.radius_m, people.height_m)
+        self._people_logged = len(track.t)
+
     def cycle(self, status: CycleStatus) -> None:
         env = self.env
         t = env.time_s
@@ -307,6 +342,7 @@ class _Book:
             self.stop.set()  # the next deadline is past the scenario's end
         if self.on_cycle is not None:
             self.on_cycle(status)
+        self._log_people()
         record = status.record
         if record is None:
             return
@@ -362,6 +398,8 @@ class _Book:
                 if region.contains(truth.pose.x_m, truth.pose.y_m):
                     self.exit = name
                     break
+        if self.exit is not None and self.exit not in self.goal_reached_s:
+            self.goal_reached_s[self.exit] = t
 
 
 def _safety(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book) -> SafetyMetrics:
@@ -373,10 +411,22 @@ def _safety(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book) ->
     )
 
 
+def _people(trace: dict[str, NDArray[np.float64]], loop: _Book) -> PeopleMetrics:
+    people = loop.env.people
+    return people_metrics(
+        trace, None if people is None else people.clearance_arrays(),
+        people=0 if people is None else len(people.walkers),
+        person_collisions=0 if people is None else people.collisions,
+        control_period_s=1.0 / CONTROL_HZ, clearance_search_m=loop.clearance_search_m,
+        until_s=loop.goal_reached_s.get(loop.scenario.success.exit or ""),
+    )
+
+
 def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book,
              fault: str | None) -> Outcome:
     """Compute the safety metrics and check the scenario's success criteria against the trace."""
     safety = _safety(sc, trace, loop)
+    crowd = _people(trace, loop)
     t = trace["t"]
     states = trace["state"].astype(int)
     visited: list[str] = []
@@ -399,6 +449,14 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book,
         fails.append(f"{loop.collisions} collision(s)")
     if s.min_clearance_m is not None and safety.min_clearance_m < s.min_clearance_m:
         fails.append(f"min clearance {safety.min_clearance_m:.3f} m < {s.min_clearance_m} m")
+    if s.no_person_collision and crowd.person_collisions:
+        fails.append(f"{crowd.person_collisions} person collision(s)")
+    if (s.min_person_clearance_m is not None
+            and crowd.min_person_clearance_m < s.min_person_clearance_m):
+        fails.append(f"min person clearance {crowd.min_person_clearance_m:.3f} m < "
+                     f"{s.min_person_clearance_m} m")
+    if s.max_stuck_s is not None and crowd.max_stuck_s > s.max_stuck_s:
+        fails.append(f"stuck for {crowd.max_stuck_s:.1f} s while pushing > {s.max_stuck_s} s")
     for name in s.states_include:
         if name not in visited:
             fails.append(f"never entered {name}")
@@ -455,6 +513,7 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book,
         distance_m=distance,
         net_yaw_rad=net_yaw,
         fault=fault,
+        people=crowd,
     )
 
 

@@ -46,12 +46,19 @@ lines of a uniform grid of `bucket_m` buckets and sorted by bucket, once per wor
 Bodies. `WallCaster.bodies` are the bodies the caster accounts for: the walls it models, and
 the floor and friction patches, which lidar rays never hit (`RAY_MASK_WALLS`); the robot
 carrying the lidar is outside the ray mask too. `from_world` takes them from a `SimWorld`.
-The lidar falls back to `rayTestBatch` whenever the
-client holds any other body (`PlanarLidar`, caster "auto"). Nothing else is in a simulated world
-today (scenarios add no bodies). Moving obstacles would fit as further shape sets cast the same
-way each scan, from poses read per scan: boxes as four more faces each (their own frame and
-height), cylinders as circles (ray-circle roots), both through the same (shape, beam) candidate
-step; a body of another shape would keep the PyBullet fallback.
+The lidar falls back to `rayTestBatch` whenever the client holds any body that no caster
+accounts for (`PlanarLidar`, caster "auto").
+
+Moving and appearing obstacles (SPEC 15). People are upright regular prisms (`Prisms`: one
+shape, a centre per person, given per scan): `cast_prisms` clips each ray against each prism's
+faces and its top and bottom (the slab method for a convex polyhedron), for the rays whose
+track passes within the prism's circumscribed circle, and `WallCaster.cast(prisms=...)` folds
+them into the walls' distances. Bullet's ray test on a convex cylinder stops within a GJK
+tolerance, up to 12 mm off on a 0.23 m cylinder and grazing beams hit beyond its edge, so a
+person's body is a triangle mesh of the same prism, which Bullet's triangle test hits to
+1e-6 m (Bullet's edge tolerance widens a 3 cm face by 3 micrometres). A box that appears
+during a run (`SimWorld.add_box`) is one more mesh of one box, cast by a `WallCaster` of its
+own (its own frame, height and BVH quantisation).
 """
 
 from __future__ import annotations
@@ -59,7 +66,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -270,8 +277,8 @@ class WallCaster:
     # -- casting -------------------------------------------------------------------------
 
     def cast(self, origin: NDArray[np.float64], directions: NDArray[np.float64],
-             range_m: float) -> NDArray[np.float64] | None:
-        """Distance along each ray to its first wall face.
+             range_m: float, prisms: Prisms | None = None) -> NDArray[np.float64] | None:
+        """Distance along each ray to its first wall face (or person, with `prisms`).
 
         Args:
             origin: ray origin, world frame, m, shape (3,).
@@ -279,6 +286,7 @@ class WallCaster:
                 horizontal azimuths increase, over less than a full turn (a lidar fan, tilted
                 by less than a right angle).
             range_m: rays end here, m (a face exactly at the end is not hit, as in Bullet).
+            prisms: people to cast against as well (`cast_prisms`), their places this scan.
 
         Returns:
             Distances, m, shape (n,): `inf` where a ray hits nothing within range; or None if
@@ -324,6 +332,8 @@ class WallCaster:
         self._cast_window(ray, az, best)
         if not ray.level:
             self._cast_planes(ray, best)
+        if prisms is not None and len(prisms.centres_m):
+            np.minimum(best, cast_prisms(origin, d, range_m, prisms), out=best)
         return best
 
     def _bucket_spans(self, ox: float, oy: float, reach: float
@@ -489,6 +499,161 @@ class WallCaster:
         r = fp.rows[np.repeat(first[bucket], counts) + _ramp(counts)]
         on = (x[pt] >= r[:, 0]) & (x[pt] <= r[:, 2]) & (y[pt] >= r[:, 1]) & (y[pt] <= r[:, 3])
         return pt[on], r[on]
+
+
+@dataclass(frozen=True)
+class Prisms:
+    """Upright regular prisms of one shape at several places (people, SPEC 15).
+
+    The prism's vertices lie on a circle of `radius_m` about its axis at the angles
+    2 pi k / sides (k = 0 .. sides - 1) in the world frame, from z_range_m[0] to z_range_m[1];
+    `prism_mesh` gives the triangles PyBullet is handed for it.
+
+    Attributes:
+        centres_m: (m, 2) world x, y of each prism's axis.
+        radius_m: circumradius, m.
+        sides: number of vertical faces (>= 3).
+        z_range_m: (bottom, top), world z, m.
+    """
+
+    centres_m: NDArray[np.float64]
+    radius_m: float
+    sides: int
+    z_range_m: tuple[float, float]
+
+    @property
+    def face_normals(self) -> NDArray[np.float64]:
+        """Outward unit normals (sides, 2) of the vertical faces."""
+        a = (2 * np.arange(self.sides) + 1) * math.pi / self.sides
+        return np.stack([np.cos(a), np.sin(a)], axis=1)
+
+    @property
+    def apothem_m(self) -> float:
+        """Distance from the axis to every vertical face, m."""
+        return self.radius_m * math.cos(math.pi / self.sides)
+
+
+class PrismSource(Protocol):
+    """What the lidar needs of moving prisms (`walker.sim.people.SimPeople`): their bodies,
+    and their places now."""
+
+    @property
+    def bodies(self) -> frozenset[int]: ...
+
+    def prisms(self) -> Prisms | None: ...
+
+
+def prism_mesh(radius_m: float, sides: int, z_range_m: tuple[float, float]
+               ) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
+    """Vertices (2 sides, 3) and triangle indices of a closed `Prisms` shape about (0, 0)."""
+    a = 2 * math.pi * np.arange(sides) / sides
+    ring = np.stack([radius_m * np.cos(a), radius_m * np.sin(a)], axis=1)
+    z0, z1 = z_range_m
+    verts = np.concatenate([np.c_[ring, np.full(sides, z0)], np.c_[ring, np.full(sides, z1)]])
+    k = np.arange(sides)
+    k1 = (k + 1) % sides
+    side = np.concatenate([np.stack([k, k1, sides + k1], 1),
+                           np.stack([k, sides + k1, sides + k], 1)])
+    f = np.arange(1, sides - 1)
+    caps = np.concatenate([np.stack([np.zeros_like(f), f + 1, f], 1),
+                           np.stack([np.full_like(f, sides), sides + f, sides + f + 1], 1)])
+    return verts, np.concatenate([side, caps]).astype(np.int32).reshape(-1)
+
+
+def cast_prisms(origin: NDArray[np.float64], directions: NDArray[np.float64], range_m: float,
+                prisms: Prisms) -> NDArray[np.float64]:
+    """Distance along each ray to its first crossing of a prism's boundary (module docstring).
+
+    A ray that starts inside a prism gets the face it leaves through, as Bullet's mesh does.
+
+    Args:
+        origin: ray origin, world frame, m, shape (3,).
+        directions: unit ray directions, world frame, shape (n, 3); any order.
+        range_m: rays end here (a face exactly at the end is not hit).
+        prisms: the prisms.
+
+    Returns:
+        Distances, m, shape (n,): `inf` where a ray meets no prism within range.
+    """
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    best = np.full(len(d), np.inf)
+    c = np.asarray(prisms.centres_m, dtype=np.float64).reshape(-1, 2)
+    if not len(c) or not len(d):
+        return best
+    ox, oy, oz = (float(v) for v in origin[:3])
+    rx, ry = ox - c[:, 0], oy - c[:, 1]  # from each axis to the origin, (m,)
+    hx, hy, hz = d[:, 0], d[:, 1], d[:, 2]
+    r = float(prisms.radius_m)
+    beam, who = _prism_candidates(hx, hy, rx, ry, r, range_m)
+    if not beam.size:
+        return best
+    normals = prisms.face_normals
+    # Faces: n_k . (p - c) <= apothem. Along the ray, t * den <= num.
+    num = prisms.apothem_m - (rx[who, None] * normals[:, 0] + ry[who, None] * normals[:, 1])
+    den = hx[beam, None] * normals[:, 0] + hy[beam, None] * normals[:, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = num / den
+    enter = np.where(den < 0.0, t, -np.inf).max(axis=1)
+    leave = np.where(den > 0.0, t, np.inf).min(axis=1)
+    outside = ((den == 0.0) & (num < 0.0)).any(axis=1)  # parallel to a face, beyond it
+    z0, z1 = prisms.z_range_m
+    hzb = hz[beam]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (z0 - oz) / hzb, (z1 - oz) / hzb
+    level = hzb == 0.0
+    inside_z = z0 <= oz <= z1
+    enter = np.maximum(enter, np.where(level, -np.inf if inside_z else np.inf,
+                                       np.minimum(ta, tb)))
+    leave = np.minimum(leave, np.where(level, np.inf if inside_z else -np.inf,
+                                       np.maximum(ta, tb)))
+    dist = np.where(enter > 0.0, enter, leave)
+    hit = ~outside & (enter < leave) & (dist > 0.0) & (dist < range_m)
+    np.minimum.at(best, beam[hit], dist[hit])
+    return best
+
+
+def _prism_candidates(hx: NDArray[np.float64], hy: NDArray[np.float64],
+                      rx: NDArray[np.float64], ry: NDArray[np.float64], r: float,
+                      range_m: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """(ray, prism) pairs whose horizontal track may meet the prism's circumscribed circle
+    within range: for a fan (azimuths increasing), the rays within each circle's angular
+    interval, found by binary search; for any other set of rays, every pair's quadratic.
+
+    `rx`, `ry`: from each prism's axis to the origin.
+    """
+    dist = np.hypot(rx, ry)
+    reach = np.flatnonzero(dist - r < range_m)
+    # Azimuths relative to the middle ray, in (-pi, pi]: a fan under a full turn increases
+    # without a wrap (as in `WallCaster.cast`).
+    mx, my = float(hx[len(hx) // 2]), float(hy[len(hx) // 2])
+    az = np.arctan2(hy * mx - hx * my, hx * mx + hy * my)
+    if (len(az) > 1 and not (az[1:] > az[:-1]).all()) or mx * mx + my * my < 1e-18:
+        a = (hx * hx + hy * hy)[:, None]
+        b = hx[:, None] * rx + hy[:, None] * ry
+        cc = rx * rx + ry * ry - r * r
+        disc = b * b - a * cc
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = np.sqrt(np.maximum(disc, 0.0))
+            near = np.where(a > 0.0, (disc >= 0.0) & (-b + root > 0.0)
+                            & (-b - root < range_m * a), cc <= 0.0)
+        beam, who = np.nonzero(near)
+        return beam, who
+    # The circle is seen within asin(r / dist) of the direction to its axis (all around from
+    # inside it); that interval is moved by whole turns to start at or after the first ray,
+    # and once more a turn back, for the part that wraps past a full turn.
+    px, py = -rx[reach], -ry[reach]
+    phi = np.arctan2(py * mx - px * my, px * mx + py * my)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        half = np.where(dist[reach] > r, np.arcsin(np.minimum(r / dist[reach], 1.0)), math.pi)
+    half = half + _ANGLE_SLACK
+    lo = az[0] + np.mod(phi - half - az[0], _TAU)
+    lo = np.concatenate([lo, lo - _TAU])
+    hi = lo + np.tile(2 * half, 2)
+    i0 = az.searchsorted(lo, "left")
+    counts = np.maximum(az.searchsorted(hi, "right") - i0, 0)
+    who = np.repeat(np.tile(reach, 2), counts)
+    beam = np.repeat(i0, counts) + _ramp(counts)
+    return beam, who
 
 
 class _Rays:

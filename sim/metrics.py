@@ -37,6 +37,23 @@ The JSON keys:
 - `max_speed_near_obstacle_mps`: the largest |true speed| at the clearance samples below
   `NEAR_OBSTACLE_M` (0.5 m), 0.0 if there were none; `near_obstacle_time_s`: the time there.
 
+People and deadlock (SPEC 15, `PeopleMetrics`), in every run's JSON:
+
+- `people`: people in the scene (0 without).
+- `person_collisions`: contacts between the robot and a person (rising edges per person,
+  100 Hz); wall collisions do not include them.
+- `min_person_clearance_m`: the smallest ground-truth distance between the robot's body and a
+  person over the controlled part of the run (20 Hz), searched as for walls; beyond the search
+  radius it is the radius, with `min_person_clearance_beyond_search: true`.
+  `person_near_misses`: episodes below `NEAR_MISS_M`.
+- `max_stuck_s`: the longest time the user pushed forward (at least `STUCK_PUSH_N`, 5 N) while
+  the rollator stood (|v| below `STUCK_SPEED_MPS`, 0.05 m/s, and |omega| below
+  `STUCK_TURN_RADPS`, 0.1 rad/s); `stuck_time_s`: all such time. Both count until the robot
+  first reached the scenario's `success.exit` region (the whole run without one): beyond its
+  goal a user who walks on into the far wall is not held up. A standstill against a wall the
+  user pushes into is stuck too: the metric says how long, the scenario whether a way was
+  free.
+
 No value is ever NaN or infinite, so the JSON stays strict.
 """
 
@@ -55,6 +72,9 @@ NEAR_OBSTACLE_M = 0.5
 CLEARANCE_SEARCH_M = 1.0
 OVERRIDE_TORQUE_FRACTION = 0.8
 OVERRIDE_COMMAND_FRACTION = 0.5
+STUCK_PUSH_N = 5.0
+STUCK_SPEED_MPS = 0.05
+STUCK_TURN_RADPS = 0.1
 
 
 def sample_periods(t: ArrayLike, period_s: float) -> NDArray[np.float64]:
@@ -109,6 +129,25 @@ def overridden(user_torque_nm: ArrayLike, omega_cmd: ArrayLike, omega_d: ArrayLi
     # tau != 0: with a zero reference a user who applies nothing is not "insisting".
     insisting = (np.abs(tau) >= OVERRIDE_TORQUE_FRACTION * max_torque_nm) & (tau != 0)
     return insisting & (w_cmd * np.sign(tau) < OVERRIDE_COMMAND_FRACTION * np.abs(w_d))
+
+
+def longest_time_where(t: ArrayLike, mask: ArrayLike, period_s: float) -> float:
+    """Seconds of the longest unbroken run of samples where `mask` holds."""
+    m = np.asarray(mask, dtype=bool)
+    if not m.any():
+        return 0.0
+    dt = sample_periods(t, period_s)
+    # Cumulative time, restarted after every False sample.
+    total = np.cumsum(np.where(m, dt, 0.0))
+    restart = np.maximum.accumulate(np.where(m, 0.0, total))
+    return float((total - restart).max())
+
+
+def stuck(user_force_n: ArrayLike, v_true: ArrayLike, omega_true: ArrayLike) -> NDArray[np.bool_]:
+    """Per sample: the user pushes forward and the rollator neither rolls nor turns."""
+    return ((np.asarray(user_force_n, dtype=np.float64) >= STUCK_PUSH_N)
+            & (np.abs(np.asarray(v_true, dtype=np.float64)) < STUCK_SPEED_MPS)
+            & (np.abs(np.asarray(omega_true, dtype=np.float64)) < STUCK_TURN_RADPS))
 
 
 def max_where(values: ArrayLike, mask: ArrayLike, default: float = 0.0) -> float:
@@ -233,4 +272,65 @@ def safety_metrics(
         override_time_s=time_where(t, override, control_period_s),
         max_speed_near_obstacle_mps=max_where(np.abs(clearance["v_true"]), near),
         near_obstacle_time_s=time_where(tc, near, clearance_period_s),
+    )
+
+
+@dataclass(frozen=True)
+class PeopleMetrics:
+    """People and deadlock metrics of one run (module doc); clearance `inf` when beyond."""
+
+    people: int = 0
+    person_collisions: int = 0
+    min_person_clearance_m: float = math.inf
+    clearance_search_m: float = CLEARANCE_SEARCH_M
+    person_near_misses: int = 0
+    max_stuck_s: float = 0.0
+    stuck_time_s: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        clearance, beyond = strict_clearance(self.min_person_clearance_m, self.clearance_search_m)
+        return {
+            "people": self.people,
+            "person_collisions": self.person_collisions,
+            "min_person_clearance_m": clearance,
+            "min_person_clearance_beyond_search": beyond,
+            "person_near_misses": self.person_near_misses,
+            "max_stuck_s": self.max_stuck_s,
+            "stuck_time_s": self.stuck_time_s,
+        }
+
+
+def people_metrics(
+    trace: dict[str, NDArray[np.float64]],
+    person_clearance: dict[str, NDArray[np.float64]] | None,
+    *,
+    people: int,
+    person_collisions: int,
+    control_period_s: float,
+    clearance_search_m: float = CLEARANCE_SEARCH_M,
+    until_s: float | None = None,
+) -> PeopleMetrics:
+    """The people and deadlock metrics of a run.
+
+    Args:
+        trace: control-tick arrays `t`, `user_force`, `v_true`, `omega_true`.
+        person_clearance: the person clearance series `t`, `clearance_m` (inf beyond the
+            search radius), or None without people.
+        people: how many people were in the scene.
+        person_collisions: robot-person contact episodes.
+        until_s: count the stuck time before this time only (the exit was reached then).
+    """
+    c = (np.empty(0) if person_clearance is None
+         else np.asarray(person_clearance["clearance_m"], dtype=np.float64))
+    mask = stuck(trace["user_force"], trace["v_true"], trace["omega_true"])
+    if until_s is not None:
+        mask &= trace["t"] < until_s
+    return PeopleMetrics(
+        people=people,
+        person_collisions=person_collisions,
+        min_person_clearance_m=float(c.min()) if c.size else math.inf,
+        clearance_search_m=clearance_search_m,
+        person_near_misses=episodes_below(c, NEAR_MISS_M),
+        max_stuck_s=longest_time_where(trace["t"], mask, control_period_s),
+        stuck_time_s=time_where(trace["t"], mask, control_period_s),
     )

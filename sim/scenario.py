@@ -11,6 +11,10 @@ loader's rules).
 A scenario may inject lidar faults (`lidar_faults:`, `LidarFault`), which the simulated lidar
 applies in its read path (`walker.sim.sensors.PlanarLidar`), so the controller sees them as it
 would from a real driver.
+
+A scenario may also hold people walking nearby (`people:`, `PersonSpec`; `crowd:`, `CrowdSpec`)
+and boxes that appear at a time (`obstacles:`, `ObstacleSpec`), simulated by
+`walker.sim.people` and `walker.sim.obstacles` (SPEC 15).
 """
 
 from __future__ import annotations
@@ -42,6 +46,9 @@ MAX_GRIP_N = 200.0  # squeeze on one handle
 MAX_USER_SPEED_MPS = 2.0  # a brisk walk; rollator users walk 0.3-1.3 m/s
 MAX_FRICTION = 2.0  # rubber on a dry high-grip floor is about 1.0-1.2
 MAX_DURATION_S = 3600.0
+MAX_PERSON_SPEED_MPS = 2.5  # a brisk walk is about 1.8 m/s; beyond 2.5 a person runs
+MAX_CROWD = 200  # people of one crowd: beyond it a hall is a crush, not a walk past a rollator
+MAX_OBSTACLE_SIZE_M = 5.0  # side of an appearing box: a box, a trolley, a bench
 
 
 def _check_bound(where: str, name: str, value: float, bound: float) -> None:
@@ -155,6 +162,129 @@ class Patch:
                               f"got {self.friction:g}")
 
 
+def _point(where: str, value: tuple[float, ...]) -> None:
+    if len(value) != 2:
+        raise ConfigError(f"{where} must be [x, y] (m, map frame), got {list(value)!r}")
+
+
+@dataclass(frozen=True)
+class PersonSpec:
+    """A person walking nearby (SPEC 15), map frame, metres and seconds of run time.
+
+    Attributes:
+        start: [x, y] where the person stands at the start of the run.
+        goal: [x, y] where they walk to and stop; or give `route`.
+        route: [[x, y], ...] waypoints walked in order (the last one is the goal).
+        loop: walk the route again from its first waypoint after the last one.
+        speed_mps: desired walking speed (Helbing & Molnar 1995: 1.34 m/s on average).
+        start_at_s: the person stands still until this run time.
+        start_when_robot_within_m: and, if set, until the robot's origin comes this close to
+            the person's start (a person who waits for the rollator to come near, then walks).
+        group: people with the same group name walk together (shared pace, cohesion).
+    """
+
+    start: tuple[float, ...]
+    goal: tuple[float, ...] = ()
+    route: tuple[tuple[float, ...], ...] = ()
+    loop: bool = False
+    speed_mps: float = 1.34
+    start_at_s: float = 0.0
+    start_when_robot_within_m: float | None = None
+    group: str | None = None
+
+    def __post_init__(self) -> None:
+        _point("start", self.start)
+        if bool(self.goal) == bool(self.route):
+            raise ConfigError("a person needs either goal: [x, y] or route: [[x, y], ...]")
+        if self.goal:
+            _point("goal", self.goal)
+        for i, wp in enumerate(self.route):
+            _point(f"route[{i}]", wp)
+        if self.loop and len(self.route) < 2:
+            raise ConfigError("loop needs a route of at least two waypoints")
+        if not 0.0 < self.speed_mps <= MAX_PERSON_SPEED_MPS:
+            raise ConfigError(f"speed_mps must be within 0..{MAX_PERSON_SPEED_MPS:g} m/s "
+                              f"(the physical bounds of SPEC 10), got {self.speed_mps:g}")
+        if self.start_at_s < 0:
+            raise ConfigError(f"start_at_s must be >= 0 s, got {self.start_at_s:g}")
+        d = self.start_when_robot_within_m
+        if d is not None and d <= 0:
+            raise ConfigError(f"start_when_robot_within_m must be > 0 m, got {d:g}")
+
+    @property
+    def waypoints(self) -> tuple[tuple[float, float], ...]:
+        """The points walked to, in order."""
+        pts = self.route or (self.goal,)
+        return tuple((float(p[0]), float(p[1])) for p in pts)
+
+
+@dataclass(frozen=True)
+class CrowdSpec:
+    """N people placed at random in a region who wander in it: each walks to a random goal in
+    the region, then to another (SPEC 15). Drawn from the run's seed.
+
+    Attributes:
+        n: number of people.
+        region: where they start and where their goals are.
+        speed_mps, speed_std_mps: desired speeds are normal with this mean and deviation
+            (Helbing & Molnar 1995: 1.34 and 0.26 m/s), clipped to 0.5..2.0 m/s.
+        start_at_s: they stand still until this run time.
+        clear_of_robot_m: nobody starts closer than this to the rollator (and its user).
+        seed_offset: another crowd for the same seed (the layout is drawn from the run's seed
+            and this number).
+    """
+
+    n: int
+    region: Region
+    speed_mps: float = 1.34
+    speed_std_mps: float = 0.26
+    start_at_s: float = 0.0
+    clear_of_robot_m: float = 2.0
+    seed_offset: int = 0
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.n <= MAX_CROWD:
+            raise ConfigError(f"n must be within 1..{MAX_CROWD}, got {self.n}")
+        if not 0.0 < self.speed_mps <= MAX_PERSON_SPEED_MPS:
+            raise ConfigError(f"speed_mps must be within 0..{MAX_PERSON_SPEED_MPS:g} m/s, "
+                              f"got {self.speed_mps:g}")
+        for name in ("speed_std_mps", "start_at_s", "clear_of_robot_m"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name):g}")
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """A box that appears at a run time (someone puts it down), map frame (SPEC 15).
+
+    Attributes:
+        at_s: when it appears, s of run time.
+        center: [x, y] of its centre, m.
+        size: [x, y] or [x, y, z] side lengths, m (z, the height, 0.8 m if not given).
+        yaw_rad: its heading.
+    """
+
+    at_s: float
+    center: tuple[float, ...]
+    size: tuple[float, ...]
+    yaw_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.at_s < 0:
+            raise ConfigError(f"at_s must be >= 0 s, got {self.at_s:g}")
+        _point("center", self.center)
+        if len(self.size) not in (2, 3) or not all(
+                0.0 < v <= MAX_OBSTACLE_SIZE_M for v in self.size):
+            raise ConfigError(f"size must be [x, y] or [x, y, z], each within "
+                              f"0..{MAX_OBSTACLE_SIZE_M:g} m, got {list(self.size)!r}")
+
+    @property
+    def extent_m(self) -> tuple[float, float, float]:
+        """(x, y, z) side lengths, m."""
+        z = self.size[2] if len(self.size) == 3 else 0.8
+        return float(self.size[0]), float(self.size[1]), float(z)
+
+
 LIDAR_FAULT_KINDS = ("nan", "blocked", "dropout")
 GATE_NAMES = ("ft_stale", "lidar_stale", "hands_off")
 """The control loop's gates (`walker.runtime.loop`), for `success.gates_fired`."""
@@ -227,6 +357,11 @@ class Success:
         no_fault: the run ended without a controller or simulation fault.
         gates_fired: loop gates (`ft_stale`, `lidar_stale`, `hands_off`) that must have fired
             at least once (a stale lidar must stop forward motion).
+        no_person_collision: no contact between the robot and a person (SPEC 15).
+        min_person_clearance_m: the smallest body-to-person distance over the run at least
+            this; needs people.
+        max_stuck_s: the user never pushes for longer than this while the rollator stands
+            (`walker.sim.metrics.stuck_episodes`): no deadlock.
     """
 
     no_collision: bool = True
@@ -244,6 +379,9 @@ class Success:
     max_distance_during_faults_m: float | None = None
     no_fault: bool = True
     gates_fired: tuple[str, ...] = ()
+    no_person_collision: bool = True
+    min_person_clearance_m: float | None = None
+    max_stuck_s: float | None = None
 
     def __post_init__(self) -> None:
         for g in self.gates_fired:
@@ -277,10 +415,15 @@ class Scenario:
     thesis: bool = False
     fuse_map: bool = False
     lidar_faults: tuple[LidarFault, ...] = ()
+    people: tuple[PersonSpec, ...] = ()
+    crowd: tuple[CrowdSpec, ...] = ()
+    obstacles: tuple[ObstacleSpec, ...] = ()
 
     def __post_init__(self) -> None:
         if len(self.start) != 3:
             raise ConfigError(f"start must be [x, y, yaw], got {list(self.start)!r}")
+        if self.success.min_person_clearance_m is not None and not self.has_people:
+            raise ConfigError("success.min_person_clearance_m needs people or a crowd")
         if self.success.max_distance_during_faults_m is not None and not self.lidar_faults:
             raise ConfigError("success.max_distance_during_faults_m needs lidar_faults")
         if not (math.isfinite(self.duration_s) and 0 < self.duration_s <= MAX_DURATION_S):
@@ -299,6 +442,11 @@ class Scenario:
     def start_pose(self) -> Pose2D:
         return Pose2D(*self.start)
 
+    @property
+    def has_people(self) -> bool:
+        """Whether anyone but the user is in the scene (`people:` or `crowd:`)."""
+        return bool(self.people or self.crowd)
+
     def with_duration(self, duration_s: float) -> Scenario:
         return dataclasses.replace(self, duration_s=duration_s)
 
@@ -312,6 +460,9 @@ def _scenario_from_dict(data: dict[str, Any], where: str) -> Scenario:
     patches = data.pop("patches", None) or []
     success = data.pop("success", None)
     faults = data.pop("lidar_faults", None)
+    people = data.pop("people", None)
+    crowd = data.pop("crowd", None)
+    obstacles = data.pop("obstacles", None)
     try:
         scenario = build_dataclass(Scenario, data, where)
         return dataclasses.replace(
@@ -323,11 +474,24 @@ def _scenario_from_dict(data: dict[str, Any], where: str) -> Scenario:
                           for i, p in enumerate(patches)),
             success=build_dataclass(Success, success, f"{where}.success"),
             lidar_faults=build_lidar_faults(faults, f"{where}.lidar_faults"),
+            people=build_list(PersonSpec, people, f"{where}.people"),
+            crowd=build_list(CrowdSpec, [crowd] if isinstance(crowd, dict) else crowd,
+                             f"{where}.crowd"),
+            obstacles=build_list(ObstacleSpec, obstacles, f"{where}.obstacles"),
         )
     except ConfigError as exc:
         # Checks across sections (Scenario.__post_init__) do not know the file and name.
         msg = str(exc)
         raise ScenarioError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+
+
+def build_list(cls: type, data: Any, where: str) -> tuple[Any, ...]:
+    """Dataclasses from a YAML list of mappings (None: none), each named `where[i]` in errors."""
+    if data is None:
+        return ()
+    if not isinstance(data, list):
+        raise ConfigError(f"{where}: expected a list, got {type(data).__name__}")
+    return tuple(build_dataclass(cls, entry, f"{where}[{i}]") for i, entry in enumerate(data))
 
 
 def build_lidar_faults(data: Any, where: str) -> tuple[LidarFault, ...]:

@@ -48,9 +48,9 @@ from walker.core.config import LidarConfig
 from walker.core.kinematics import DiffDrive
 from walker.core.messages import LaserScan, Odometry, Pose2D, Wrench
 from walker.errors import ConfigError
-from walker.sim.lidar_caster import WallCaster
+from walker.sim.lidar_caster import PrismSource, WallCaster
 from walker.sim.scenario import LidarFault
-from walker.sim.world import RAY_MASK_WALLS
+from walker.sim.world import RAY_MASK_LIDAR
 from walker.world.beam_model import reported_ranges
 
 Vec3 = tuple[float, float, float]
@@ -363,7 +363,8 @@ class PlanarLidar:
 
     Beams start at the lidar link origin and follow its orientation (a pitching robot tilts the
     scan plane, so beams climb or sink and may pass over or under a wall); they hit walls only
-    (`RAY_MASK_WALLS`). Two casters give the distance to the first wall along each beam:
+    and people (`RAY_MASK_LIDAR`). Two casters give the distance to the first hit along each
+    beam:
 
     - ``"walls"``: `walker.sim.lidar_caster.WallCaster`, exact ray casting against the world's
       static box walls in numpy, at a cost set by the walls within range, not by the map:
@@ -372,9 +373,9 @@ class PlanarLidar:
       the wall mesh to 1e-12 m, grazing beams included (tests/sim/test_lidar_caster.py).
     - ``"bullet"``: PyBullet's batched ray test, which sees every body in the world.
     - ``"auto"`` (default): the wall caster while the physics client holds only bodies it
-      accounts for (the floor, friction patches, the walls, this robot), PyBullet otherwise
-      (e.g. after a test or a scenario adds an obstacle), and always without `walls`;
-      checked at every scan.
+      accounts for (the floor, friction patches, the walls, this robot, and the people and
+      boxes handed over by `add_people` and `add_boxes`), PyBullet otherwise (e.g. after a test
+      adds a body of its own), and always without `walls`; checked at every scan.
 
     The hit distances become ranges by the beam model the grid ray caster uses
     (`walker.world.beam_model.reported_ranges`, REP 117): `inf`
@@ -424,7 +425,9 @@ class PlanarLidar:
         self.faults = tuple(faults)
         self.caster = caster
         self._walls: WallCaster | None = walls
-        self._covers_all = False  # the wall caster accounts for every body in the client
+        self._boxes: list[WallCaster] = []  # boxes that appeared (SPEC 15)
+        self._people: PrismSource | None = None
+        self._covers_all = False  # the casters account for every body in the client
         self._n_bodies = -1  # body count when `_walls` and `_covers_all` were last settled
         self.last_source: Literal["walls", "bullet"] | None = None
 
@@ -439,6 +442,18 @@ class PlanarLidar:
             raise ConfigError(f"lidar caster must be 'auto', 'walls' or 'bullet', got {caster!r}")
         self._caster: LidarCaster = caster
         self._n_bodies = -1  # settle the wall caster again at the next scan
+
+    def add_boxes(self, boxes: WallCaster) -> None:
+        """Cast against these boxes too (a box that appeared, `walker.sim.obstacles`); their
+        bodies are accounted for from now on."""
+        self._boxes.append(boxes)
+        self._n_bodies = -1
+
+    def add_people(self, people: PrismSource) -> None:
+        """Cast against these people too, at their places at each scan (`walker.sim.people`);
+        their bodies are accounted for."""
+        self._people = people
+        self._n_bodies = -1
 
     @property
     def faults(self) -> tuple[LidarFault, ...]:
@@ -497,7 +512,12 @@ class PlanarLidar:
         if n != self._n_bodies and self._walls is not None:
             self._n_bodies = n
             ids = {p.getBodyUniqueId(i, physicsClientId=self._cid) for i in range(n)}
-            self._covers_all = ids <= self._walls.bodies | {self._body}
+            known = self._walls.bodies | {self._body}
+            for boxes in self._boxes:
+                known |= boxes.bodies
+            if self._people is not None:
+                known |= self._people.bodies
+            self._covers_all = ids <= known
         if self._caster == "auto" and not self._covers_all:
             return None
         if self._walls is None:
@@ -519,8 +539,14 @@ class PlanarLidar:
         cfg = self.config
         origin, rot = self._frame()
         walls = self._wall_caster()
-        distance = (None if walls is None
-                    else walls.cast(origin, self._dirs_local @ rot.T, cfg.range_max_m))
+        distance = None
+        if walls is not None:
+            dirs = self._dirs_local @ rot.T
+            people = None if self._people is None else self._people.prisms()
+            distance = walls.cast(origin, dirs, cfg.range_max_m, prisms=people)
+            for boxes in self._boxes:
+                more = None if distance is None else boxes.cast(origin, dirs, cfg.range_max_m)
+                distance = None if more is None else np.minimum(distance, more)
         if distance is not None:
             self.last_source = "walls"
         else:
@@ -528,7 +554,7 @@ class PlanarLidar:
             self.last_source = "bullet"
             self._from[:] = origin
             hits = p.rayTestBatch(self._from, origin + self._ends_local @ rot.T,
-                                  numThreads=self._threads, collisionFilterMask=RAY_MASK_WALLS,
+                                  numThreads=self._threads, collisionFilterMask=RAY_MASK_LIDAR,
                                   physicsClientId=self._cid)
             n = cfg.n_beams
             # itemgetter keeps the per-beam unpacking in C (a generator costs 3x more here).

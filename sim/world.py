@@ -24,8 +24,10 @@ for a wet or polished spot) are thin static boxes whose top is `PATCH_RAISE_M` (
 floor, so a wheel on a patch touches only the patch (a coplanar patch would share the normal load,
 and so the friction, with the floor beneath it).
 
-Collision groups keep the lidar rays on the walls only and let the wheel spheres touch only the
-floor (the chassis' frame box is the robot's footprint against walls); see the `GROUP_*` masks.
+Collision groups keep the lidar rays on the walls (and people) only and let the wheel spheres
+touch only the floor (the chassis' frame box is the robot's footprint against walls and people);
+see the `GROUP_*` masks. People (`walker.sim.people`) are kinematic bodies of their own group;
+a box that appears during a run (`add_box`, `walker.sim.obstacles`) is one more wall.
 
 The simulated lidar casts its rays on the walls' geometry (`WallCaster.from_world`), which it
 is handed by the rollator: PyBullet itself cannot return a concave mesh's triangles.
@@ -43,6 +45,7 @@ import numpy as np
 import pybullet as p
 from numpy.typing import NDArray
 
+from walker.core.messages import Pose2D
 from walker.errors import ConfigError
 from walker.sim.engine import SimEngine
 
@@ -59,18 +62,31 @@ GROUP_FLOOR = 2
 GROUP_WALL = 4
 GROUP_ROBOT_BODY = 8
 GROUP_ROBOT_WHEEL = 16
+GROUP_PERSON = 32
 MASK_FLOOR = GROUP_ROBOT_BODY | GROUP_ROBOT_WHEEL
 MASK_WALL = GROUP_ROBOT_BODY | GROUP_RAY
-MASK_ROBOT_BODY = GROUP_FLOOR | GROUP_WALL
+MASK_PERSON = GROUP_ROBOT_BODY | GROUP_RAY
+MASK_ROBOT_BODY = GROUP_FLOOR | GROUP_WALL | GROUP_PERSON
 MASK_ROBOT_WHEEL = GROUP_FLOOR
 RAY_MASK_WALLS = GROUP_WALL
-"""Ray filter: lidar beams hit walls, never the floor or the robot itself."""
+"""Ray filter: beams that hit walls, never the floor or the robot itself."""
+RAY_MASK_LIDAR = GROUP_WALL | GROUP_PERSON
+"""Ray filter of the lidar: walls and people (the floor and the robot are never hit)."""
 
 PATCH_RAISE_M = 0.001
 PATCH_THICKNESS_M = 0.01
 
 _WALL_RGBA = (0.75, 0.72, 0.65, 1.0)
 _PATCH_RGBA = (0.3, 0.55, 0.95, 0.8)
+_BOX_RGBA = (0.85, 0.45, 0.2, 1.0)
+
+
+def box_frame(center_xy: tuple[float, float], size_xy: tuple[float, float],
+              yaw_rad: float) -> Pose2D:
+    """The frame of a box's mesh (`SimWorld.add_box`): its (x_min, y_min) corner, its yaw."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    hx, hy = size_xy[0] / 2, size_xy[1] / 2
+    return Pose2D(center_xy[0] - c * hx + s * hy, center_xy[1] - s * hx - c * hy, yaw_rad)
 
 
 @dataclass(frozen=True)
@@ -173,6 +189,8 @@ class SimWorld:
     Attributes:
         floor_id: body id of the floor plane.
         wall_ids: body ids of the walls (one per box, or the single mesh body).
+        obstacle_ids: body ids of the boxes added during the run (`add_box`), which count as
+            walls for contacts and clearance.
         patch_ids: body ids of the friction patches, in the order given.
         rectangles: the merged wall rectangles (row0, col0, n_rows, n_cols).
     """
@@ -210,6 +228,7 @@ class SimWorld:
         else:
             self.wall_ids = self._build_mesh()
         self._wall_set = frozenset(self.wall_ids)
+        self.obstacle_ids: tuple[int, ...] = ()
         if self._gui:
             p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 1, physicsClientId=self._cid)
 
@@ -234,12 +253,48 @@ class SimWorld:
     def walls_near(self, center_xy: tuple[float, float], radius_m: float) -> list[int]:
         """Wall bodies whose bounding boxes come within `radius_m` of a map-frame point."""
         if self.wall_shape == "mesh":
-            return list(self.wall_ids)
+            return [*self.wall_ids, *self.obstacle_ids]
         x, y = center_xy
         lo = (x - radius_m, y - radius_m, -1.0)
         hi = (x + radius_m, y + radius_m, self.wall_height_m + 1.0)
         found = p.getOverlappingObjects(lo, hi, physicsClientId=self._cid) or ()
         return sorted({body for body, _ in found if body in self._wall_set})
+
+    # -- boxes that appear -------------------------------------------------------------------
+
+    def add_box(self, center_xy: tuple[float, float], size_xyz: tuple[float, float, float],
+                yaw_rad: float = 0.0) -> int:
+        """A static box standing on the floor, added now, that counts as a wall.
+
+        It is a closed triangle mesh like the walls (not a convex box, whose Bullet ray test
+        is off by millimetres), with its mesh frame at its (x_min, y_min) corner, so a
+        `WallCaster` of the one box at that frame (`box_frame`) casts it exactly.
+
+        Returns:
+            The body id (also in `obstacle_ids`).
+        """
+        cid = self._cid
+        sx, sy, sz = (float(v) for v in size_xyz)
+        res = 1.0  # one "cell" of 1 m: the mesh's vertices are the box's corners
+        verts, idx = _box_mesh([(0, 0, 1, 1)], res, sz)
+        verts = verts * np.array([sx, sy, 1.0])
+        shape = p.createCollisionShape(p.GEOM_MESH, vertices=verts.tolist(),
+                                       indices=idx.tolist(),
+                                       flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid)
+        visual = -1
+        if self._gui:
+            visual = p.createVisualShape(p.GEOM_MESH, vertices=verts.tolist(),
+                                         indices=idx.tolist(), rgbaColor=_BOX_RGBA,
+                                         physicsClientId=cid)
+        frame = box_frame(center_xy, (sx, sy), yaw_rad)
+        body = p.createMultiBody(0.0, shape, visual, (frame.x_m, frame.y_m, 0.0),
+                                 p.getQuaternionFromEuler((0.0, 0.0, frame.yaw_rad)),
+                                 useMaximalCoordinates=True, physicsClientId=cid)
+        p.changeDynamics(body, -1, lateralFriction=0.5, restitution=0.0, physicsClientId=cid)
+        self._set_group(body, GROUP_WALL, MASK_WALL)
+        self.obstacle_ids = (*self.obstacle_ids, body)
+        self._wall_set = self._wall_set | {body}
+        return body
 
     # -- construction ------------------------------------------------------------------------
 

@@ -34,6 +34,9 @@ TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
 """A static map (the run log's latched `/map`; `walker.world.maps.OccupancyMap`)."""
 
+MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
+"""Shapes for a viewer (the simulator's people, `/people/markers`)."""
+
 
 def python_class(type_name: str) -> tuple[str, str]:
     """(module, class) of a type name for a Python import: "geometry_msgs/msg/Twist" gives

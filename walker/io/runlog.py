@@ -20,6 +20,10 @@ a run log as they read a demonstration:
     /walker/record        std_msgs/msg/String               `record`: one compact JSON object
     /walker/state         std_msgs/msg/String               `record`: the state name
 
+and, from the simulator with people in the scene (SPEC 15):
+
+    /people/markers       visualization_msgs/msg/MarkerArray `people`: one cylinder per person
+
 `/map` is offered with transient-local durability (reliable, keep last 1; in the topic's
 `offered_qos_profiles`), so `ros2 bag play` latches it as map_server does. The map -> odom
 transform is the true pose (`ground_truth`) composed with the inverse of the latest wheel
@@ -72,6 +76,7 @@ from walker.io.bag_writer import QOS_LATCHED, BagTopic, BagWriter, import_mcap
 from walker.io.log_recover import Recovery, recover_run_log  # noqa: F401 - re-exported
 from walker.io.ros_types import (
     LASER_SCAN,
+    MARKER_ARRAY,
     OCCUPANCY_GRID,
     ODOMETRY,
     STRING,
@@ -91,6 +96,7 @@ TOPIC_TF = "/tf"
 TOPIC_MAP = "/map"
 TOPIC_RECORD = "/walker/record"
 TOPIC_STATE = "/walker/state"
+TOPIC_PEOPLE = "/people/markers"
 
 TOPICS: dict[str, str] = {
     TOPIC_LEFT_WRENCH: WRENCH_STAMPED,
@@ -104,7 +110,11 @@ TOPICS: dict[str, str] = {
     TOPIC_RECORD: STRING,
     TOPIC_STATE: STRING,
 }
-"""Every topic a run log may hold, with its message type."""
+"""Every topic of a control run, with its message type."""
+
+SIM_TOPICS: dict[str, str] = {TOPIC_PEOPLE: MARKER_ARRAY}
+"""Topics only the simulator writes, with their message types."""
+_TYPES = {**TOPICS, **SIM_TOPICS}
 
 LATCHED_TOPICS = frozenset({TOPIC_MAP})
 """Topics offered with transient-local durability (`walker.io.bag_writer.QOS_LATCHED`)."""
@@ -434,7 +444,7 @@ class RunLog:
             raise WalkerError(f"{self.path}: run log is closed")
         channel = self._channels.get(topic)
         if channel is None:
-            msgtype = TOPICS[topic]
+            msgtype = _TYPES[topic]
             msgdef, _ = self._ts.generate_msgdef(msgtype, ros_version=2)
             channel = self._bag.add_topic(BagTopic(
                 name=topic, msgtype=msgtype, msgdef=msgdef,
@@ -444,7 +454,7 @@ class RunLog:
             self._counts[topic] = 0
         log_ns = max(stamp_ns, self._last_ns)
         self._last_ns = log_ns
-        self._bag.write(channel, log_ns, bytes(self._ts.serialize_cdr(msg, TOPICS[topic])))
+        self._bag.write(channel, log_ns, bytes(self._ts.serialize_cdr(msg, _TYPES[topic])))
         self._counts[topic] += 1
         if self._flush_ns is not None:
             if self._last_flush_ns is None:
@@ -586,3 +596,30 @@ class RunLog:
                               orientation=self._quat(origin.yaw_rad)))
         self._write(TOPIC_MAP, ns, self._OccupancyGrid(header=self._header(ns, FRAME_MAP),
                                                        info=info, data=cells))
+
+    def people(self, stamp_s: float, xy: NDArray[np.float64], radius_m: float,
+               height_m: float) -> None:
+        """The simulator's people to `/people/markers`: one CYLINDER marker per person (frame
+        `map`, namespace `people`, id = the person's index, standing on the floor), replaced
+        at the next call (no lifetime)."""
+        ns = self._epoch_ns(stamp_s)
+        T = self._ts.types
+        Marker, ColorRGBA = T["visualization_msgs/msg/Marker"], T["std_msgs/msg/ColorRGBA"]
+        duration = T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
+        header = self._header(ns, FRAME_MAP)
+        empty_points = []  # type: list[Any]
+        markers = [Marker(
+            header=header, ns="people", id=i, type=Marker.CYLINDER, action=Marker.ADD,
+            pose=self._Pose(position=self._Point(x=float(x), y=float(y), z=height_m / 2),
+                            orientation=self._quat(0.0)),
+            scale=self._vec(2 * radius_m, 2 * radius_m, height_m),
+            color=ColorRGBA(r=0.2, g=0.45, b=0.75, a=0.8), lifetime=duration,
+            frame_locked=False, points=empty_points, colors=[], texture_resource="",
+            texture=T["sensor_msgs/msg/CompressedImage"](
+                header=self._header(0, ""), format="", data=np.zeros(0, dtype=np.uint8)),
+            uv_coordinates=[], text="", mesh_resource="",
+            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
+                                                          data=np.zeros(0, dtype=np.uint8)),
+            mesh_use_embedded_materials=False)
+            for i, (x, y) in enumerate(np.asarray(xy, dtype=np.float64).reshape(-1, 2))]
+        self._write(TOPIC_PEOPLE, ns, T[MARKER_ARRAY](markers=markers))

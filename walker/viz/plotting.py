@@ -177,9 +177,39 @@ STATE_COLOURS = {"normal": "tab:green", "observing": "gold", "assistive": "tab:p
                  "idle": "tab:red"}
 
 
+PERSON_COLOUR = "tab:cyan"
+BOX_COLOUR = "tab:brown"
+
+
+def draw_people(ax: Any, result: Any) -> None:
+    """People's tracks (SPEC 15): a line per person, a dot every second, their body where the
+    run ended; boxes that appeared, labelled with the time they did."""
+    from matplotlib.patches import Circle, Polygon
+
+    people = getattr(result, "people", None) or {}
+    xy = people.get("xy")
+    if xy is not None and xy.size:
+        t = people["t"]
+        every = np.flatnonzero(np.diff(np.floor(t), prepend=-1.0) > 0)
+        radius = float(getattr(result, "person_radius_m", 0.23))
+        for i in range(xy.shape[1]):
+            track = xy[:, i, :]
+            ax.plot(track[:, 0], track[:, 1], color=PERSON_COLOUR, lw=1.0, alpha=0.8,
+                    label="people" if i == 0 else None)
+            ax.scatter(track[every, 0], track[every, 1], s=4, color=PERSON_COLOUR)
+            ax.add_patch(Circle(tuple(track[-1]), radius, fill=False, color=PERSON_COLOUR))
+    for spec in getattr(result.scenario, "obstacles", ()):
+        sx, sy, _ = spec.extent_m
+        corners = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) / 2
+        pts = to_map(corners, float(spec.center[0]), float(spec.center[1]), spec.yaw_rad)
+        ax.add_patch(Polygon(pts, closed=True, color=BOX_COLOUR, alpha=0.6))
+        ax.annotate(f"box at {spec.at_s:g} s", tuple(pts[2]), fontsize=7, color=BOX_COLOUR)
+
+
 def plot_run(result: Any, path: str | Path) -> Path:
     """The thesis' run figure for a `walker sim` result: trajectory with cluster snapshots on the
-    map, force and torque, and velocities (admittance vs command vs real) over time."""
+    map (and the people's tracks and appearing boxes, SPEC 15), force and torque, and velocities
+    (admittance vs command vs real) over time."""
     from walker.core.record import STATES
 
     plt = pyplot()
@@ -201,6 +231,7 @@ def plot_run(result: Any, path: str | Path) -> Path:
                 s = np.linspace(0, path_length(c.phi_rad, c.level_radius_m), 30)
                 pts = to_map(path_points(c.phi_rad, c.level_radius_m, s), x, y, yaw)
                 ax_map.plot(pts[:, 0], pts[:, 1], color=LEVEL_COLOURS[li % 4], lw=0.8, alpha=0.6)
+    draw_people(ax_map, result)
     pad = 1.5
     ax_map.set_xlim(tr["x"].min() - pad - 2, tr["x"].max() + pad + 2)
     ax_map.set_ylim(tr["y"].min() - pad - 2, tr["y"].max() + pad + 2)
