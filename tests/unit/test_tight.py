@@ -12,7 +12,7 @@ from walker.core.config import WalkerConfig
 from walker.core.controller import Controller
 from walker.core.grid import _NO_HIT, build_grid
 from walker.core.messages import Pose2D
-from walker.core.tight import make_tight_geometry, plan_tight
+from walker.core.tight import plan_tight
 from walker.world.raycast import cast_scan, lidar_pose_in_map
 
 CFG = WalkerConfig()
