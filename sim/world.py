@@ -273,25 +273,11 @@ class SimWorld:
         Returns:
             The body id (also in `obstacle_ids`).
         """
-        cid = self._cid
         sx, sy, sz = (float(v) for v in size_xyz)
         res = 1.0  # one "cell" of 1 m: the mesh's vertices are the box's corners
         verts, idx = _box_mesh([(0, 0, 1, 1)], res, sz)
         verts = verts * np.array([sx, sy, 1.0])
-        shape = p.createCollisionShape(p.GEOM_MESH, vertices=verts.tolist(),
-                                       indices=idx.tolist(),
-                                       flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid)
-        visual = -1
-        if self._gui:
-            visual = p.createVisualShape(p.GEOM_MESH, vertices=verts.tolist(),
-                                         indices=idx.tolist(), rgbaColor=_BOX_RGBA,
-                                         physicsClientId=cid)
-        frame = box_frame(center_xy, (sx, sy), yaw_rad)
-        body = p.createMultiBody(0.0, shape, visual, (frame.x_m, frame.y_m, 0.0),
-                                 p.getQuaternionFromEuler((0.0, 0.0, frame.yaw_rad)),
-                                 useMaximalCoordinates=True, physicsClientId=cid)
-        p.changeDynamics(body, -1, lateralFriction=0.5, restitution=0.0, physicsClientId=cid)
-        self._set_group(body, GROUP_WALL, MASK_WALL)
+        body = self._static_mesh(verts, idx, box_frame(center_xy, (sx, sy), yaw_rad), _BOX_RGBA)
         self.obstacle_ids = (*self.obstacle_ids, body)
         self._wall_set = self._wall_set | {body}
         return body
@@ -371,20 +357,24 @@ class SimWorld:
     def _build_mesh(self) -> tuple[int, ...]:
         if not self.rectangles:
             return ()
-        cid = self._cid
         verts, idx = _box_mesh(self.rectangles, self.occ_map.resolution_m, self.wall_height_m)
+        return (self._static_mesh(verts, idx, self.occ_map.origin, _WALL_RGBA),)
+
+    def _static_mesh(self, verts: NDArray[np.float64], idx: NDArray[np.int64], frame: Pose2D,
+                     rgba: tuple[float, float, float, float]) -> int:
+        """A static triangle-mesh body in the wall group, its mesh frame at `frame`."""
+        cid = self._cid
         shape = p.createCollisionShape(p.GEOM_MESH, vertices=verts.tolist(),
                                        indices=idx.tolist(),
                                        flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid)
         visual = -1
         if self._gui:
             visual = p.createVisualShape(p.GEOM_MESH, vertices=verts.tolist(),
-                                         indices=idx.tolist(), rgbaColor=_WALL_RGBA,
+                                         indices=idx.tolist(), rgbaColor=rgba,
                                          physicsClientId=cid)
-        o = self.occ_map.origin
-        body = p.createMultiBody(0.0, shape, visual, (o.x_m, o.y_m, 0.0),
-                                 p.getQuaternionFromEuler((0.0, 0.0, o.yaw_rad)),
+        body = p.createMultiBody(0.0, shape, visual, (frame.x_m, frame.y_m, 0.0),
+                                 p.getQuaternionFromEuler((0.0, 0.0, frame.yaw_rad)),
                                  useMaximalCoordinates=True, physicsClientId=cid)
         p.changeDynamics(body, -1, lateralFriction=0.5, restitution=0.0, physicsClientId=cid)
         self._set_group(body, GROUP_WALL, MASK_WALL)
-        return (body,)
+        return body
