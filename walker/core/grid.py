@@ -275,12 +275,16 @@ def build_grid(
 def first_collisions(grid: LocalGrid, level: int) -> NDArray[np.int64]:
     """Index of the first colliding sample of every path of a level (n_samples if free)."""
     g = grid.geometry
-    bundle = g.bundles[level]
-    cells = grid.blocking_cells
+    return first_hits(g.first_hit[level], grid.blocking_cells, g.bundles[level].n_samples)
+
+
+def first_hits(table: NDArray[np.int16], cells: NDArray[np.int64],
+               n_samples: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Per path, the first sample any of `cells` blocks in a first-hit table (n_samples if
+    none): the per-cycle gather-and-min of every level, the tight one included."""
     if cells.size == 0:
-        return bundle.n_samples.copy()
-    hit = g.first_hit[level][cells].min(axis=0).astype(np.int64)
-    return np.minimum(hit, bundle.n_samples)
+        return n_samples.copy()
+    return np.minimum(table[cells].min(axis=0).astype(np.int64), n_samples)
 
 
 def map_points_in_robot(

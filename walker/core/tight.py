@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 from walker.core.bundle import PathBundle, make_bundle
 from walker.core.clustering import group_free_paths, make_cluster
 from walker.core.config import ShieldConfig, TightConfig
-from walker.core.grid import _NO_HIT, GridGeometry, LocalGrid
+from walker.core.grid import _NO_HIT, GridGeometry, LocalGrid, first_hits
 from walker.core.messages import LaserScan
 from walker.core.record import Cluster, LevelResult
 
@@ -178,11 +178,8 @@ def plan_tight(tg: TightGeometry, grid: LocalGrid, tight: TightConfig,
     """The tight level's free paths and its passages or approaches (SPEC 6.1); `idle`: the
     levels see no cluster at all, so an approach need not be flanked (a small room)."""
     b = tg.bundle
-    cells = grid.obstacle_cells[tg.near[grid.obstacle_cells]]
-    if cells.size:
-        hit = np.minimum(tg.first_hit[cells].min(axis=0).astype(np.int64), b.n_samples)
-    else:
-        hit = b.n_samples.copy()
+    hit = first_hits(tg.first_hit, grid.obstacle_cells[tg.near[grid.obstacle_cells]],
+                     b.n_samples)
     free = hit >= b.n_samples
     reach = b.reach_before[np.arange(b.n_paths), hit]
     clusters: list[Cluster] = [
