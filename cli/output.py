@@ -60,3 +60,15 @@ class TableConsole(Console):
                     column.overflow = "fold"
                     column.no_wrap = False
         super().print(*objects, **kwargs)
+
+
+CONTROLLER_HELP = ("Controller: iwalk (default), admittance (no planner), dwa (dynamic window), "
+                   "or package.module:Class (SPEC 16); the shield and gates apply to every one.")
+
+
+def checked_controller(spec: str) -> str:
+    """`--controller` as given, once its class imports (a clear error before any run)."""
+    from walker.control.loading import controller_class
+
+    controller_class(spec)
+    return spec

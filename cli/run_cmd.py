@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from walker.cli.output import TableConsole, echo_json
+from walker.cli.output import CONTROLLER_HELP, TableConsole, checked_controller, echo_json
 from walker.core.config import WalkerConfig, apply_params
 from walker.runtime.loop_config import SafetyConfig
 
@@ -183,6 +183,7 @@ def run_command(
                                        "--scenario).")] = "real",
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout, "
                                           "nothing else.")] = False,
+    controller: Annotated[str, typer.Option("--controller", help=CONTROLLER_HELP)] = "iwalk",
 ) -> None:
     """Run the controller in real time on the robot (--hardware) or on the simulator."""
     if duration is not None and not (math.isfinite(duration) and duration > 0):
@@ -209,6 +210,7 @@ def run_command(
         raise typer.BadParameter("the tare needs the hands off the handles: confirm it on a "
                                  "terminal, or pass --yes when nobody touches them (e.g. in CI)",
                                  param_hint="--yes")
+    checked_controller(controller)
     from rich.console import Console
 
     err = Console(stderr=True, highlight=False, soft_wrap=True)
@@ -248,7 +250,8 @@ def run_command(
             occ_map = env.occ_map
 
             def make_loop(log: Any, on_armed: Any) -> ControlLoop:
-                return build_sim_loop(env, config, seed, log=log, on_armed=on_armed)[2]
+                return build_sim_loop(env, config, seed, log=log, on_armed=on_armed,
+                                      controller=controller)[2]
 
             io = None
             safety = SIM_SAFETY
@@ -278,7 +281,8 @@ def run_command(
             safety = SafetyConfig()
             title = f"walker run: simulator ({sc.name if sc else map_name})"
         result = _run(io, config, safety, log, overwrite_log, duration, yes or not hardware,
-                      emulated, title, as_json, err, make_loop=make_loop, occ_map=occ_map)
+                      emulated, title, as_json, err, make_loop=make_loop, occ_map=occ_map,
+                      controller=controller)
     finally:
         if emulated is not None:
             emulated.stop()
@@ -302,10 +306,11 @@ def run_command(
 
 def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | None,
          overwrite: bool, duration: float | None, yes: bool, emulated: Any, title: str,
-         as_json: bool, err: Any, make_loop: Any = None, occ_map: Any = None) -> LoopResult:
-    """Run the loop (`make_loop(log, on_armed)` builds it; default: over `io`) with signals
-    and the live view."""
-    from walker.core.controller import Controller
+         as_json: bool, err: Any, make_loop: Any = None, occ_map: Any = None,
+         controller: str = "iwalk") -> LoopResult:
+    """Run the loop (`make_loop(log, on_armed)` builds it; default: over `io`, with the
+    `--controller` named) with signals and the live view."""
+    from walker.control.loading import make_controller
 
     run_log = None
     if log_dir is not None:
@@ -330,7 +335,7 @@ def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | No
     else:
         from walker.runtime.loop import ControlLoop
 
-        loop = ControlLoop(io, Controller(config), safety=safety, log=run_log,
+        loop = ControlLoop(io, make_controller(controller, config), safety=safety, log=run_log,
                            on_armed=on_armed)
     stop = threading.Event()
     flag = {"prompting": False}

@@ -22,7 +22,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 from typer.core import TyperGroup
 
-from walker.cli.output import TableConsole, echo_json
+from walker.cli.output import CONTROLLER_HELP, TableConsole, checked_controller, echo_json
 from walker.core.config import WalkerConfig, apply_params, load_config
 from walker.errors import InputError
 
@@ -215,8 +215,13 @@ def run(
                                                 "this new directory.")] = None,
     plot: Annotated[Path | None, typer.Option(help="Write the run figure (.png, .pdf, .svg; "
                                                  "needs the plot extra).")] = None,
+    controller: Annotated[str, typer.Option(help=CONTROLLER_HELP)] = "iwalk",
 ) -> None:
-    """Run one scenario headless (or with --gui) and check its success criteria."""
+    """Run one scenario headless (or with --gui) and check its success criteria.
+
+    A plugged controller (--controller other than iwalk) is judged on the outcome (collisions,
+    clearance, exit, distance, heading, people), not on the i-Walk states.
+    """
     from walker.sim.battery import randomised
     from walker.sim.harness import SimRun
     from walker.sim.scenario import find_scenario
@@ -233,11 +238,12 @@ def run(
         raise InputError(f"--log {log}: already exists; choose a new folder for the run log")
     if gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise InputError("--gui needs a display (DISPLAY is not set); run without --gui")
+    checked_controller(controller)
     sc = find_scenario(scenario)
     if duration is not None:
         sc = sc.with_duration(duration)
     cfg = effective_config(config, params)
-    sim = SimRun(randomised(sc, seed), cfg, seed=seed, gui=gui)
+    sim = SimRun(randomised(sc, seed), cfg, seed=seed, gui=gui, controller=controller)
     logger = _open_log(log, sim.occ_map) if log is not None else None
     console = Console(stderr=True)
     stop = threading.Event()

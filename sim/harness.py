@@ -27,8 +27,10 @@ from typing import Any, get_args
 import numpy as np
 from numpy.typing import NDArray
 
+from walker.control.loading import DEFAULT as DEFAULT_CONTROLLER
+from walker.control.loading import make_controller
+from walker.control.protocol import LoopController
 from walker.core.config import WalkerConfig
-from walker.core.controller import Controller
 from walker.core.messages import Command, LaserScan, Odometry, Wrench
 from walker.core.record import STATES, ControllerRecord
 from walker.core.selection import branch_of
@@ -92,6 +94,10 @@ class Outcome:
     net_yaw_rad: float
     fault: str | None
     people: PeopleMetrics = field(default_factory=PeopleMetrics)
+    user_effort_ns: float = 0.0
+    """The user's effort: the integral of |F| (their push on the handles) over the run, N·s."""
+    task_success: bool = True
+    """The criteria on the outcome held, those on the i-Walk states left out (`evaluate`)."""
 
     @property
     def collisions(self) -> int:
@@ -128,6 +134,9 @@ class RunResult:
     clearance: dict[str, NDArray[np.float64]] = field(default_factory=dict, repr=False)
     gates: dict[str, int] = field(default_factory=dict)
     people: dict[str, NDArray[np.float64]] = field(default_factory=dict, repr=False)
+    controller: str = DEFAULT_CONTROLLER
+    cycle_s: NDArray[np.float64] = field(default_factory=lambda: np.empty(0), repr=False)
+    """Wall time of each controller step, s (the simulated clock does not show it)."""
 
     @property
     def real_time_factor(self) -> float:
@@ -141,6 +150,7 @@ class RunResult:
             "scenario": self.scenario.name,
             "seed": self.seed,
             "success": o.success,
+            "task_success": o.task_success,
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
             # A run too short for the clock to tick has no measurable rate.
@@ -156,7 +166,18 @@ class RunResult:
             "net_yaw_rad": o.net_yaw_rad,
             "fault": o.fault,
             "gates": dict(self.gates),
+            "controller": self.controller,
+            "user_effort_ns": o.user_effort_ns,
+            "controller_cycle_ms": cycle_ms(self.cycle_s),
         }
+
+
+def cycle_ms(cycle_s: NDArray[np.float64]) -> dict[str, float | None]:
+    """Median and 99th percentile of the controller's step times, ms (None: no step)."""
+    if cycle_s.size == 0:
+        return {"median": None, "p99": None}
+    return {"median": float(np.median(cycle_s) * 1e3),
+            "p99": float(np.percentile(cycle_s, 99) * 1e3)}
 
 
 @dataclass
@@ -188,6 +209,7 @@ class SimRun:
         gui: open the PyBullet window and draw paths and clusters in it.
         engine: physics settings (240 Hz by default).
         rollator: the robot's physical parameters (the i-Walk-like defaults if None).
+        controller: `--controller`: a built-in name or `package.module:Class` (SPEC 16).
     """
 
     def __init__(
@@ -198,8 +220,10 @@ class SimRun:
         gui: bool = False,
         engine: EngineConfig | None = None,
         rollator: RollatorParams | None = None,
+        controller: str = DEFAULT_CONTROLLER,
     ) -> None:
         self.scenario = scenario
+        self.controller = controller
         self.rollator = rollator
         self.config = config or WalkerConfig()
         self.seed = seed
@@ -217,7 +241,8 @@ class SimRun:
         """
         sc = self.scenario
         wall_start = time.perf_counter()
-        io, controller, loop, book = build_sim_loop(self.env, self.config, self.seed, log=log)
+        io, controller, loop, book = build_sim_loop(self.env, self.config, self.seed, log=log,
+                                                    controller=self.controller)
         if stop is not None:
             book.stop = stop  # the scenario's end sets it too
         book.on_tick = on_tick
@@ -236,10 +261,12 @@ class SimRun:
         wall = time.perf_counter() - wall_start
         trace = {k: np.asarray(v, dtype=np.float64) for k, v in book.trace.items()}
         book.gates = _gates(result.safety) if result is not None else {}
-        outcome = evaluate(sc, trace, book, fault)
+        outcome = evaluate(sc, trace, book, fault,
+                           judge_states=self.controller == DEFAULT_CONTROLLER)
         return RunResult(sc, self.seed, float(book.t_end), wall, trace, tuple(book.snapshots),
                          outcome, self.occ_map, book.clearance_arrays(), gates=book.gates,
-                         people=book.people_arrays())
+                         people=book.people_arrays(), controller=self.controller,
+                         cycle_s=np.asarray(controller.cycle_s, dtype=np.float64))
 
 
 SIM_SAFETY = SafetyConfig(tare_s=TARE_S - 0.05)
@@ -254,22 +281,42 @@ physics step at or after its deadline."""
 def build_sim_loop(env: SimEnv, config: WalkerConfig, seed: int, *, log: Any | None = None,
                    on_cycle: Callable[[CycleStatus], None] | None = None,
                    on_armed: Callable[[], None] | None = None,
-                   ) -> tuple[SimClockIO, Controller, ControlLoop, _Book]:
+                   controller: str = DEFAULT_CONTROLLER,
+                   ) -> tuple[SimClockIO, TimedController, ControlLoop, _Book]:
     """The control loop over a scenario's environment on the simulated clock.
 
     `walker sim` and `walker run --clock sim` both run what this returns, so the same scenario,
-    configuration and seed send the same commands, bit for bit.
+    configuration, controller and seed send the same commands, bit for bit.
     """
     sc = env.scenario
     config = controller_config(env.rollator_params or RollatorParams(), config)
     io = SimClockIO(env, seed, fuse_map=sc.fuse_map)
     static = occupied_points(env.occ_map) if sc.fuse_map else None
-    controller = Controller(config, static_map_points_m=static)
+    controller = TimedController(make_controller(controller, config, static))
     book = _Book(sc, env, io, controller, on_cycle)
     book.log = log
     loop = ControlLoop(io, controller, safety=SIM_SAFETY, loop=SIM_LOOP, log=log,
                        on_armed=on_armed, on_cycle=book.cycle, clock=io.clock, sleep=io.sleep)
     return io, controller, loop, book
+
+
+class TimedController:
+    """The loop's controller, with the wall time of each step kept (`cycle_s`): the
+    simulated clock says nothing of how long the controller itself takes."""
+
+    def __init__(self, inner: LoopController) -> None:
+        self.inner = inner
+        self.cycle_s: list[float] = []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def step(self, *args: Any, **kwargs: Any) -> ControllerRecord:
+        start = time.perf_counter()
+        try:
+            return self.inner.step(*args, **kwargs)
+        finally:
+            self.cycle_s.append(time.perf_counter() - start)
 
 
 def _gates(counters: SafetyCounters) -> dict[str, int]:
@@ -285,7 +332,7 @@ class _Book:
     """Per-cycle bookkeeping of a run: the trace, snapshots, decision and exit (on_cycle)."""
 
     def __init__(self, scenario: Scenario, env: SimEnv, io: SimClockIO,
-                 controller: Controller,
+                 controller: LoopController,
                  on_cycle: Callable[[CycleStatus], None] | None) -> None:
         self.scenario = scenario
         self.env = env
@@ -361,7 +408,7 @@ class _Book:
         if self.gui and record.planned and env.engine is not None:
             if self._draw is None:
                 self._draw = _GuiDrawer(env.engine.client_id)
-            self._draw.draw(self.controller, record, truth)
+            self._draw.draw(record, truth)
         if self.on_tick is not None:
             self.on_tick(Tick(t, truth, record, env.hands, left, right, odom, scan, new_scan,
                               env.last_clearance, status.command))
@@ -423,8 +470,14 @@ def _people(trace: dict[str, NDArray[np.float64]], loop: _Book) -> PeopleMetrics
 
 
 def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book,
-             fault: str | None) -> Outcome:
-    """Compute the safety metrics and check the scenario's success criteria against the trace."""
+             fault: str | None, judge_states: bool = True) -> Outcome:
+    """Compute the safety metrics and check the scenario's success criteria against the trace.
+
+    The criteria on the i-Walk controller's own workings (states entered or not, the voted
+    decision, the speed and turning in Idle) count only with `judge_states`; a plugged
+    controller (SPEC 16) has no such states and is judged on the rest, which judge the outcome
+    (collisions, clearance, exit, distance, heading, people, faults): `task_success`.
+    """
     safety = _safety(sc, trace, loop)
     crowd = _people(trace, loop)
     t = trace["t"]
@@ -457,16 +510,17 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book,
                      f"{s.min_person_clearance_m} m")
     if s.max_stuck_s is not None and crowd.max_stuck_s > s.max_stuck_s:
         fails.append(f"stuck for {crowd.max_stuck_s:.1f} s while pushing > {s.max_stuck_s} s")
+    internal: list[str] = []  # criteria on the i-Walk controller's states (docstring)
     for name in s.states_include:
         if name not in visited:
-            fails.append(f"never entered {name}")
+            internal.append(f"never entered {name}")
     for name in s.states_exclude:
         if name in visited:
-            fails.append(f"entered {name}")
+            internal.append(f"entered {name}")
     if s.decision is not None:
         got = loop.decision["branch"] if loop.decision else None
         if got != s.decision:
-            fails.append(f"decided {got or 'nothing'}, expected {s.decision}")
+            internal.append(f"decided {got or 'nothing'}, expected {s.decision}")
     if s.exit is not None and loop.exit != s.exit:
         fails.append(f"left by {loop.exit or 'no exit'}, expected {s.exit}")
     if s.min_distance_m is not None and distance < s.min_distance_m:
@@ -489,7 +543,7 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book,
         settled = idle & (np.convolve(idle, np.ones(n), "full")[: idle.size] >= n)
         vmax = float(np.abs(trace["v_true"][settled]).max()) if settled.any() else 0.0
         if vmax > s.max_speed_in_idle_mps:
-            fails.append(f"moved at {vmax:.3f} m/s in idle > {s.max_speed_in_idle_mps}")
+            internal.append(f"moved at {vmax:.3f} m/s in idle > {s.max_speed_in_idle_mps}")
     if s.max_distance_during_faults_m is not None:
         moved = max(fault_window_distances(t, xy, sc.lidar_faults), default=0.0)
         if moved > s.max_distance_during_faults_m:
@@ -501,7 +555,10 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book,
     if s.min_turn_in_idle_rad is not None:
         turned = float(np.abs(np.diff(yaw)[idle[1:]]).sum()) if idle.any() else 0.0
         if turned < s.min_turn_in_idle_rad:
-            fails.append(f"turned {turned:.2f} rad in idle < {s.min_turn_in_idle_rad} rad")
+            internal.append(f"turned {turned:.2f} rad in idle < {s.min_turn_in_idle_rad} rad")
+    task_success = not fails
+    if judge_states:
+        fails += internal
     return Outcome(
         success=not fails,
         failures=tuple(fails),
@@ -514,6 +571,8 @@ def evaluate(sc: Scenario, trace: dict[str, NDArray[np.float64]], loop: _Book,
         net_yaw_rad=net_yaw,
         fault=fault,
         people=crowd,
+        user_effort_ns=float(np.sum(np.abs(trace["user_force"]) * dt)) if t.size else 0.0,
+        task_success=task_success,
     )
 
 
@@ -540,7 +599,7 @@ class _GuiDrawer:
         self._items: list[int] = []
         self._last = -math.inf
 
-    def draw(self, controller: Controller, record: ControllerRecord, truth: GroundTruth) -> None:
+    def draw(self, record: ControllerRecord, truth: GroundTruth) -> None:
         import pybullet as p
 
         from walker.core.bundle import path_length, path_points
@@ -564,4 +623,3 @@ class _GuiDrawer:
                 for a, b in zip(world, world[1:], strict=False):
                     self._items.append(p.addUserDebugLine(
                         a, b, self.COLOURS[li % 2], lineWidth=width, physicsClientId=self._cid))
-        del controller

@@ -32,4 +32,4 @@ def test_import_linter_contracts_hold(tmp_path):
     out = subprocess.run([sys.executable, "-c", code, str(ROOT / "pyproject.toml")],
                          capture_output=True, text=True, env=env, cwd=tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "7 kept, 0 broken" in out.stdout, out.stdout
+    assert "8 kept, 0 broken" in out.stdout, out.stdout

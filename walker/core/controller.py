@@ -35,22 +35,20 @@ from walker.core.clustering import find_clusters
 from walker.core.config import BundleConfig, GridConfig, WalkerConfig
 from walker.core.geometry_cache import cached_geometry
 from walker.core.grid import (
-    SURFACE_NUDGE_M,
     GridGeometry,
     LocalGrid,
     build_grid,
     first_collisions,
     make_geometry,
     map_points_in_robot,
-    scan_endpoints_of,
 )
-from walker.core.limits import CommandLimiter
 from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.core.record import Cluster, ControllerRecord, LevelResult, Mode, State, WrenchInputs
-from walker.core.scan_validity import BlindMonitor, ScanQuality, assess_scan
+from walker.core.safety_layer import SafetyLayer
+from walker.core.scan_validity import ScanQuality
 from walker.core.selection import ClusterVoter, classify, closest_cluster
 from walker.core.shared_control import AngularCommand, angular_command, damping_for
-from walker.core.shield import MotionShield, ShieldResult
+from walker.core.shield import ShieldResult
 from walker.core.state_gate import DampingRamp, StateGate
 from walker.core.tight import plan_tight, tight_geometry
 from walker.core.wrench import WrenchProcessor
@@ -150,13 +148,10 @@ class Controller:
         self.wrench = WrenchProcessor(cfg.wrench)
         self.admittance = Admittance(cfg.admittance)
         self.voter = ClusterVoter(cfg.voting, cfg.bundle.phi_max_rad)
-        self.shield = MotionShield(cfg.shield, cfg.grid, cfg.limits.u_max_mps,
-                                   cfg.shared.backward_speed_limit_mps,
-                                   cfg.shared.turn_in_place_speed_mps)
-        self._shield_range = self.shield.scan_range_m
-        self.blind = BlindMonitor(cfg.shield)
+        self.safety = SafetyLayer(cfg)
+        self.shield, self.blind, self.limiter = (self.safety.shield, self.safety.blind,
+                                                 self.safety.limiter)
         self.gate = StateGate(cfg.states)
-        self.limiter = CommandLimiter(cfg.limits)
         self.damping = DampingRamp(cfg.damping, cfg.states,
                                    cfg.admittance.linear_damping_ns_per_m)
         self.reset()
@@ -165,10 +160,8 @@ class Controller:
         """Back to the state after construction (calibration is kept)."""
         self.admittance.reset()
         self.voter.reset()
-        self.shield.reset()
-        self.blind.reset()
+        self.safety.reset()
         self.gate.reset()
-        self.limiter.reset()
         self.damping.reset(self.config.admittance.linear_damping_ns_per_m)
         self._plan: PlanResult | None = None
         self._last_scan_stamp: float | None = None
@@ -204,15 +197,10 @@ class Controller:
         static = None
         if map_pose is not None and self._static_points is not None:
             static = map_points_in_robot(self._static_points, map_pose)
-        quality = assess_scan(scan, cfg.grid, cfg.shield)
-        blind = self.blind.update(quality, scan.stamp_s)
-        # Returns inside the footprint are left out of both: they make the lidar blind, and the
-        # grid keeps the footprint free anyway.
-        points = scan_endpoints_of(scan, cfg.grid, quality.returns, nudge_m=SURFACE_NUDGE_M)
-        # The shield needs only the returns near enough to matter within one horizon.
-        near = (scan.ranges <= self._shield_range)[quality.returns]
-        self.shield.update_scan(points[near], scan, quality, odometry or Odometry(now_s), static)
-        grid = build_grid(self.geometry, scan, static, scan_points_m=points)
+        seen = self.safety.see(scan, odometry or Odometry(now_s), static)
+        quality, blind = seen.quality, seen.blind
+        # The grid gets the same returns as the shield (none inside the footprint).
+        grid = build_grid(self.geometry, scan, static, scan_points_m=seen.points_m)
         levels = plan_levels(self.geometry, grid, cfg)
         if blind:
             # Openings seen by a blind lidar are not openings (SPEC 12.2).
@@ -324,8 +312,7 @@ class Controller:
             self.admittance.reset()
             zero = Command(0.0, 0.0)
             decision = Decision("hands_off", AngularCommand(0.0, 0.0, 0.0, 0.0, 0.0, "hands_off"),
-                                zero, self.shield.limit(zero, odometry, dt, self.blind.blind),
-                                self.limiter.limit(zero, dt))
+                                zero, *self.safety.limit(zero, odometry, dt))
             return self._finish(odometry.stamp_s, inputs, decision, 0.0, 0.0, 0.0,
                                 planned=False)
 
@@ -364,11 +351,11 @@ class Controller:
             requested = Command(u_d, omega_d)
         else:
             mode, requested, ang = self.command_for(plan, u_d, omega_d)
-        shielded = self.shield.limit(requested, odometry, dt or 0.0, self.blind.blind,
-                                     narrow=plan is not None and plan.narrow)
+        shielded, command = self.safety.limit(requested, odometry, dt,
+                                              narrow=plan is not None and plan.narrow)
         if shielded.blind and mode == "planner":
             mode = "blind"
-        return Decision(mode, ang, requested, shielded, self.limiter.limit(shielded.command, dt))
+        return Decision(mode, ang, requested, shielded, command)
 
     def command_for(
         self, plan: PlanResult, u_d: float, omega_d: float

@@ -20,10 +20,11 @@ if TYPE_CHECKING:
 State = Literal["normal", "observing", "assistive", "idle"]
 STATES: tuple[State, ...] = ("normal", "observing", "assistive", "idle")
 
-Mode = Literal["planner", "free", "backward", "hands_off", "blind"]
+Mode = Literal["planner", "free", "backward", "hands_off", "blind", "external"]
 """How the command was made: `planner` (SPEC 8-9 on a scan), `free` (no scan yet: admittance,
 with no forward motion until a scan arrives), `backward` (u_d < 0: human controls omega, speed
-limited), `hands_off` (zero), `blind` (the lidar is blind, SPEC 12.2: no forward motion)."""
+limited), `hands_off` (zero), `blind` (the lidar is blind, SPEC 12.2: no forward motion),
+`external` (a plugged controller's command, SPEC 16, after the same shield and limits)."""
 
 
 @dataclass(frozen=True)

@@ -67,8 +67,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
+from walker.control.protocol import LoopController
 from walker.core.config import LimitsConfig
-from walker.core.controller import Controller
 from walker.core.messages import Command, Odometry, Wrench
 from walker.core.record import ControllerRecord
 from walker.errors import ConfigError, HardwareError, InputError
@@ -186,7 +186,7 @@ class ControlLoop:
     def __init__(
         self,
         io: RobotIO,
-        controller: Controller,
+        controller: LoopController,
         *,
         safety: SafetyConfig | None = None,
         limits: LimitsConfig | None = None,
