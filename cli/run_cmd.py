@@ -290,6 +290,7 @@ def run_command(
     data = {"mode": "hardware" if hardware else "sim",
             "robot": (robot or "emulated") if hardware else None,
             "emulated": bool(emulate), "log": str(log) if log is not None else None,
+            "controller": controller,
             **result.to_json()}
     if not hardware:
         data["sim"] = {"map": map_name, "seed": seed, "scenario": scenario, "clock": clock}

@@ -427,6 +427,6 @@ def battery_tables(rows, title: str) -> tuple[Table, ...]:  # type: ignore[no-un
 
 def register(root: typer.Typer) -> None:
     """Add `walker sim` to the root app."""
-    from walker.cli import record_cmd  # noqa: F401  (adds `walker sim record`)
+    from walker.cli import compare_cmd, record_cmd  # noqa: F401  (add `compare`, `record`)
 
     root.add_typer(app, name="sim")

@@ -29,9 +29,9 @@ def box_map(walls, size_m=20.0, res=0.05):
 class Driver:
     """Feeds a controller gripped handles and scans cast at a fixed pose."""
 
-    def __init__(self, occ_map, pose, config=None):
+    def __init__(self, occ_map, pose, config=None, controller=None):
         self.config = config or WalkerConfig()
-        self.controller = Controller(self.config)
+        self.controller = controller or Controller(self.config)
         self.map = occ_map
         self.pose = pose
         self.t = 0.0
