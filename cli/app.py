@@ -117,7 +117,7 @@ def _register() -> None:
 
     app.command("plan")(plan.plan)
     app.add_typer(config_cmd.app, name="config")
-    for optional in ("sim", "identify", "run", "log"):
+    for optional in ("sim", "identify", "run", "log", "replay"):
         try:
             module = __import__(f"walker.cli.{optional}_cmd", fromlist=["register"])
         except ModuleNotFoundError as exc:

@@ -15,6 +15,8 @@ Start-up asks the user to take their hands off the handles before the tare (hard
 runs, a live table (stderr, on a terminal) shows the state, the desired velocities, the
 command, damping, F_h/tau_h, hands-on and the age of the sensor data; at the end a summary of
 the loop timing and the safety counters (stdout), or with `--json` exactly one JSON object.
+`--live` serves the run to Foxglove over WebSocket while it runs, the run log's topics with or
+without `--log` (SPEC 17.2; `--live-host`, `--live-port`).
 Ctrl-C and SIGTERM stop the robot and end the run normally (exit 0). Exit codes: 0 done, 2 bad
 input (profile, options), 3 runtime fault (a device lost or faulted, the simulation failed).
 """
@@ -184,6 +186,15 @@ def run_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout, "
                                           "nothing else.")] = False,
     controller: Annotated[str, typer.Option("--controller", help=CONTROLLER_HELP)] = "iwalk",
+    live: Annotated[bool, typer.Option("--live", help="Serve the run over the Foxglove "
+                                       "WebSocket protocol while it runs (needs the live "
+                                       "extra): the run log's topics, with or without "
+                                       "--log.")] = False,
+    live_host: Annotated[str, typer.Option("--live-host", help="Interface the live view "
+                                           "listens on (127.0.0.1: this machine only).")
+                         ] = "127.0.0.1",
+    live_port: Annotated[int, typer.Option("--live-port", help="Port of the live view (0: any "
+                                           "free one).")] = 8765,
 ) -> None:
     """Run the controller in real time on the robot (--hardware) or on the simulator."""
     if duration is not None and not (math.isfinite(duration) and duration > 0):
@@ -221,6 +232,12 @@ def run_command(
     emulated: Any = None
     make_loop: Any = None
     occ_map: Any = None  # the simulator's map, for the run log's /map
+    laser: Any = None  # the lidar's mount, for the run log's /tf_static
+    server: Any = None
+    if live:
+        from walker.cli.sim_cmd import start_live_view
+
+        server = start_live_view(live_host, live_port)  # before anything is powered
     try:
         if hardware:
             from walker.runtime.hardware_io import HardwareIO
@@ -240,6 +257,7 @@ def run_command(
             if emulate:
                 title += " (emulators in this process)"
         elif clock == "sim":
+            from walker.cli.sim_cmd import sim_laser_mount
             from walker.sim.battery import randomised
             from walker.sim.env import SimEnv
             from walker.sim.harness import SIM_SAFETY, build_sim_loop
@@ -248,6 +266,7 @@ def run_command(
             sc = randomised(find_scenario(scenario or ""), seed)
             env = SimEnv(sc)
             occ_map = env.occ_map
+            laser = sim_laser_mount(env.rollator_params)
 
             def make_loop(log: Any, on_armed: Any) -> ControlLoop:
                 return build_sim_loop(env, config, seed, log=log, on_armed=on_armed,
@@ -280,10 +299,14 @@ def run_command(
             io = SimIO(map_name=map_name, gui=gui, seed=seed, scenario=sc)
             safety = SafetyConfig()
             title = f"walker run: simulator ({sc.name if sc else map_name})"
+        if laser is None:
+            laser = _laser_mount(config)
         result = _run(io, config, safety, log, overwrite_log, duration, yes or not hardware,
                       emulated, title, as_json, err, make_loop=make_loop, occ_map=occ_map,
-                      controller=controller)
+                      controller=controller, server=server, laser_mount=laser)
     finally:
+        if server is not None:
+            server.close()  # the run log closed it already, unless start-up failed
         if emulated is not None:
             emulated.stop()
 
@@ -308,16 +331,19 @@ def run_command(
 def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | None,
          overwrite: bool, duration: float | None, yes: bool, emulated: Any, title: str,
          as_json: bool, err: Any, make_loop: Any = None, occ_map: Any = None,
-         controller: str = "iwalk") -> LoopResult:
+         controller: str = "iwalk", server: Any = None, laser_mount: Any = None) -> LoopResult:
     """Run the loop (`make_loop(log, on_armed)` builds it; default: over `io`, with the
-    `--controller` named) with signals and the live view."""
+    `--controller` named) with signals and the live view. One run log takes --log's folder
+    and --live's server (`server`, an outlet), so both get the same messages."""
     from walker.control.loading import make_controller
 
     run_log = None
-    if log_dir is not None:
+    if log_dir is not None or server is not None:
         from walker.io.runlog import RunLog
 
-        run_log = RunLog(log_dir, overwrite=overwrite, occupancy_map=occ_map)
+        run_log = RunLog(log_dir, overwrite=overwrite, occupancy_map=occ_map,
+                         outlets=[server] if server is not None else (),
+                         laser_mount=laser_mount)
     live: Any = None
 
     def on_armed() -> None:
@@ -337,7 +363,8 @@ def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | No
         from walker.runtime.loop import ControlLoop
 
         loop = ControlLoop(io, make_controller(controller, config), safety=safety, log=run_log,
-                           on_armed=on_armed)
+                           on_armed=on_armed, describe={"controller": controller, "clock": "real",
+                                                        "title": title})
     stop = threading.Event()
     flag = {"prompting": False}
 
@@ -365,6 +392,15 @@ def _run(io: Any, config: WalkerConfig, safety: SafetyConfig, log_dir: Path | No
             run_log.close()  # the loop closed it already unless start-up failed
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _laser_mount(config: WalkerConfig) -> Any:
+    """The lidar's mount in base_link from the controller's configuration (the robot
+    profile's, or the simulated robot's)."""
+    from walker.core.messages import Pose2D
+
+    grid = config.grid
+    return Pose2D(grid.lidar_x_m, grid.lidar_y_m, grid.lidar_yaw_rad)
 
 
 def register(app: typer.Typer) -> None:

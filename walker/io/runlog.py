@@ -19,15 +19,20 @@ a run log as they read a demonstration:
     /map                  nav_msgs/msg/OccupancyGrid        `map` or `occupancy_map=` (latched)
     /walker/record        std_msgs/msg/String               `record`: one compact JSON object
     /walker/state         std_msgs/msg/String               `record`: the state name
+    /walker/paths         visualization_msgs/msg/MarkerArray `paths` (the loop, at every
+                                                            planning step): the cluster paths
+                                                            as line strips, frame base_link
+    /tf_static            tf2_msgs/msg/TFMessage            base_link -> laser from
+                                                            `laser_mount=` (latched)
 
 and, from the simulator with people in the scene (SPEC 15):
 
     /people/markers       visualization_msgs/msg/MarkerArray `people`: one cylinder per person
 
-`/map` is offered with transient-local durability (reliable, keep last 1; in the topic's
-`offered_qos_profiles`), so `ros2 bag play` latches it as map_server does. The map -> odom
-transform is the true pose (`ground_truth`) composed with the inverse of the latest wheel
-odometry pose written before it; there is none before the first odometry.
+`/map` (and `/tf_static`) is offered with transient-local durability (reliable, keep last 1;
+in the topic's `offered_qos_profiles`), so `ros2 bag play` latches it as map_server does. The
+map -> odom transform is the true pose (`ground_truth`) composed with the inverse of the latest
+wheel odometry pose written before it; there is none before the first odometry.
 
 Times. The loop stamps its messages in its own clock (`time.monotonic()` on the robot,
 simulated seconds in the simulator). The log puts them on the wall clock of the run: the first
@@ -43,6 +48,15 @@ those of the loop, exactly. `metadata.yaml`'s `custom_data` keeps `walker.wall_s
 except that bag time never goes backwards: a message stamped before one already written (a
 lidar scan carries the time it was measured, and is logged after newer F/T frames) gets the bag
 time of the latest message. Messages are written in call order.
+
+The live view (SPEC 17.2). Each message is built and serialised to CDR once, then handed to
+every outlet (`walker.io.outlets`): the bag folder's MCAP file and the `outlets=` given, such as
+the Foxglove WebSocket server of `walker.io.live_view`, which publishes the same topics with the
+same `ros2msg` schemas and bytes; so Foxglove shows a live run and its recorded log with the
+same panels. `RunLog(None, outlets=...)` writes no folder, only to the outlets (`--live`
+without `--log`). The methods may be called from more than one thread (the simulator writes
+its people from the loop's thread, the rest comes from the log thread): the message order per
+topic is the call order.
 
 What survives an interruption. `close()` (the context manager closes on every exit, an
 exception included; the CLI turns Ctrl-C and SIGTERM into a normal close) writes everything.
@@ -61,7 +75,9 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Protocol
@@ -74,6 +90,8 @@ from walker.core.record import Cluster, ControllerRecord
 from walker.errors import WalkerError
 from walker.io.bag_writer import QOS_LATCHED, BagTopic, BagWriter, import_mcap
 from walker.io.log_recover import Recovery, recover_run_log  # noqa: F401 - re-exported
+from walker.io.outlets import Outlet, Outlets
+from walker.io.plan_markers import PathStrip, plan_strips
 from walker.io.ros_types import (
     LASER_SCAN,
     MARKER_ARRAY,
@@ -97,6 +115,10 @@ TOPIC_MAP = "/map"
 TOPIC_RECORD = "/walker/record"
 TOPIC_STATE = "/walker/state"
 TOPIC_PEOPLE = "/people/markers"
+TOPIC_PATHS = "/walker/paths"
+TOPIC_TF_STATIC = "/tf_static"
+TOPIC_SETUP = "/walker/setup"
+TOPIC_TARE = "/walker/tare"
 
 TOPICS: dict[str, str] = {
     TOPIC_LEFT_WRENCH: WRENCH_STAMPED,
@@ -114,9 +136,15 @@ TOPICS: dict[str, str] = {
 
 SIM_TOPICS: dict[str, str] = {TOPIC_PEOPLE: MARKER_ARRAY}
 """Topics only the simulator writes, with their message types."""
-_TYPES = {**TOPICS, **SIM_TOPICS}
+LOOP_TOPICS: dict[str, str] = {TOPIC_SETUP: STRING, TOPIC_TARE: STRING}
+"""What the control loop writes once per run so the run can be replayed (SPEC 17.1): the setup
+(configuration, controller, safety rules; latched) and the tare's frames."""
+VIEW_TOPICS: dict[str, str] = {TOPIC_PATHS: MARKER_ARRAY, TOPIC_TF_STATIC: TF_MESSAGE}
+"""What a viewer needs beyond the data (SPEC 17.2): the planner's paths (`paths`, which the
+loop writes at every planning step) and the lidar's mount (`laser_mount=`)."""
+_TYPES = {**TOPICS, **SIM_TOPICS, **LOOP_TOPICS, **VIEW_TOPICS}
 
-LATCHED_TOPICS = frozenset({TOPIC_MAP})
+LATCHED_TOPICS = frozenset({TOPIC_MAP, TOPIC_SETUP, TOPIC_TF_STATIC})
 """Topics offered with transient-local durability (`walker.io.bag_writer.QOS_LATCHED`)."""
 
 FRAME_LEFT_FT = "left_ft"
@@ -270,11 +298,12 @@ def _is_bag_folder(path: Path) -> bool:
 class RunLog:
     """Writer of one run log (a ROS 2 bag folder, MCAP storage); see the module docstring.
 
-    Not thread-safe: one thread writes (the loop's log thread); pass the map to the
-    constructor, or call `map` before the run starts or from that thread.
+    Writes are serialised by a lock, so a second thread may write too (the simulator's
+    people); pass the map to the constructor, or call `map` before the run starts.
 
     Args:
-        directory: the bag folder to create (its parents are created too).
+        directory: the bag folder to create (its parents are created too); None: no folder,
+            the messages go to `outlets` only.
         overwrite: replace an existing folder, which must be a bag folder (or empty); any other
             existing path is refused so that a typo cannot delete unrelated files.
         flush_interval_s: bag time between flushes, s; None flushes only at `flush()`,
@@ -283,6 +312,11 @@ class RunLog:
             latched `/map` at the start of the log (stamped `wall_start_s`).
         wall_start_s: the wall-clock time the first stamp becomes, s since 1970; None: the
             time at open (`time.time()`). Given, the log does not depend on the wall clock.
+        outlets: more outlets for every serialised message, after the bag (e.g. the live
+            view, `walker.io.live_view.LiveServer`); closed with the log.
+        laser_mount: the lidar's pose in `base_link` (x, y, yaw), written at the start as the
+            latched base_link -> laser transform of `/tf_static`, so that a viewer can place
+            the scan.
 
     Raises:
         WalkerError: rosbags or mcap is missing, an argument is out of range, the folder
@@ -294,12 +328,14 @@ class RunLog:
         ...     log.record(controller.step(left, right, scan, odom, dt))
     """
 
-    def __init__(self, directory: str | Path, *, overwrite: bool = False,
+    def __init__(self, directory: str | Path | None, *, overwrite: bool = False,
                  flush_interval_s: float | None = 1.0, occupancy_map: GridMap | None = None,
-                 wall_start_s: float | None = None) -> None:
-        self.path = Path(directory)
+                 wall_start_s: float | None = None, outlets: Sequence[Outlet] = (),
+                 laser_mount: Pose2D | None = None) -> None:
+        self.path = Path(directory) if directory is not None else None
         self._ts = _import_typestore()
-        import_mcap()  # fail before touching the folder
+        if self.path is not None:
+            import_mcap()  # fail before touching the folder
         if flush_interval_s is not None and not (math.isfinite(flush_interval_s)
                                                  and flush_interval_s > 0):
             raise WalkerError(f"run log: flush_interval_s must be > 0 or None, "
@@ -309,7 +345,7 @@ class RunLog:
                                              and wall_start_s >= 0):
             raise WalkerError(f"run log: wall_start_s must be finite seconds >= 0 since 1970, "
                               f"got {wall_start_s!r}")
-        if self.path.exists() or self.path.is_symlink():
+        if self.path is not None and (self.path.exists() or self.path.is_symlink()):
             if not overwrite:
                 raise WalkerError(f"{self.path}: already exists; choose another log folder or "
                                   "allow overwriting it")
@@ -318,11 +354,16 @@ class RunLog:
                                   "overwrite it")
             shutil.rmtree(self.path)
         self._wall_ns = time.time_ns() if wall_start_s is None else _seconds_ns(wall_start_s)
-        try:
-            self._bag = BagWriter(self.path, library="walker run log",
-                                  custom_data={"walker.wall_start_ns": str(self._wall_ns)})
-        except OSError as exc:
-            raise WalkerError(f"{self.path}: cannot create the run log: {exc}") from None
+        self._bag: BagWriter | None = None
+        if self.path is not None:
+            try:
+                self._bag = BagWriter(self.path, library="walker run log",
+                                      custom_data={"walker.wall_start_ns": str(self._wall_ns)})
+            except OSError as exc:
+                raise WalkerError(f"{self.path}: cannot create the run log: {exc}") from None
+        self._out = Outlets([*([self._bag] if self._bag is not None else []), *outlets])
+        self._where = str(self.path) if self.path is not None else "live view"
+        self._lock = threading.Lock()
         self._origin_ns: int | None = None
         self._flush_ns = None if flush_interval_s is None else int(flush_interval_s * _NS)
         self._last_flush_ns: int | None = None
@@ -357,6 +398,12 @@ class RunLog:
         self._warm_up()
         if occupancy_map is not None:
             self.map(occupancy_map)
+        if laser_mount is not None:
+            ns = self._last_ns if self._counts else self._wall_ns
+            self._write(TOPIC_TF_STATIC, ns, self._tf_msg(
+                ns, FRAME_BASE, FRAME_LASER, laser_mount.x_m, laser_mount.y_m,
+                laser_mount.yaw_rad))
+        if occupancy_map is not None or laser_mount is not None:
             self.flush()
 
     def _warm_up(self) -> None:
@@ -373,6 +420,8 @@ class RunLog:
             TWIST: self._Twist(linear=self._vec(0, 0, 0), angular=self._vec(0, 0, 0)),
             STRING: self._String(data=""),
             TF_MESSAGE: self._tf_msg(0, "", "", 0.0, 0.0, 0.0),
+            MARKER_ARRAY: self._ts.types[MARKER_ARRAY](markers=[self._line_strip(
+                self._header(0, ""), PathStrip("", 0, np.zeros((2, 2)), (0, 0, 0, 0), 0.0))]),
         }
         for msgtype, msg in samples.items():
             self._ts.serialize_cdr(msg, msgtype)
@@ -381,6 +430,8 @@ class RunLog:
     @property
     def mcap_path(self) -> Path:
         """The MCAP storage file inside the bag folder."""
+        if self._bag is None:
+            raise WalkerError("run log: no bag folder (opened for the live view only)")
         return self._bag.mcap_path
 
     @property
@@ -404,19 +455,21 @@ class RunLog:
     def flush(self) -> None:
         """Write the messages so far to the file: the folder is then a complete bag."""
         try:
-            self._bag.flush()
+            with self._lock:
+                self._out.flush()
         except OSError as exc:
-            raise WalkerError(f"{self.path}: cannot write the run log: {exc}") from None
+            raise WalkerError(f"{self._where}: cannot write the run log: {exc}") from None
 
     def close(self) -> None:
         """Write what is pending, the MCAP summary and `metadata.yaml`; safe to call twice."""
         if self._closed:
             return
-        self._closed = True
         try:
-            self._bag.close()
+            with self._lock:
+                self._closed = True
+                self._out.close()
         except OSError as exc:
-            raise WalkerError(f"{self.path}: cannot finish the run log: {exc}") from None
+            raise WalkerError(f"{self._where}: cannot finish the run log: {exc}") from None
 
     def __enter__(self) -> RunLog:
         return self
@@ -431,8 +484,11 @@ class RunLog:
         """A loop stamp (s) on the log's clock: ns since 1970 (see the module docstring)."""
         ns = _stamp_ns(stamp_s)
         if self._origin_ns is None:
-            self._origin_ns = ns
-            self._bag.set_custom_data("walker.stamp_origin_ns", str(ns))
+            with self._lock:  # the first stamp may come from either writing thread
+                if self._origin_ns is None:
+                    self._origin_ns = ns
+                    if self._bag is not None:
+                        self._bag.set_custom_data("walker.stamp_origin_ns", str(ns))
         epoch = self._wall_ns + ns - self._origin_ns
         if epoch < 0:
             raise WalkerError(f"run log: stamp {stamp_s!r} s is {(self._origin_ns - ns) / _NS} s "
@@ -440,13 +496,18 @@ class RunLog:
         return epoch
 
     def _write(self, topic: str, stamp_ns: int, msg: Any) -> None:
+        data = bytes(self._ts.serialize_cdr(msg, _TYPES[topic]))  # outside the lock
+        with self._lock:
+            self._write_locked(topic, stamp_ns, data)
+
+    def _write_locked(self, topic: str, stamp_ns: int, data: bytes) -> None:
         if self._closed:
-            raise WalkerError(f"{self.path}: run log is closed")
+            raise WalkerError(f"{self._where}: run log is closed")
         channel = self._channels.get(topic)
         if channel is None:
             msgtype = _TYPES[topic]
             msgdef, _ = self._ts.generate_msgdef(msgtype, ros_version=2)
-            channel = self._bag.add_topic(BagTopic(
+            channel = self._out.add_topic(BagTopic(
                 name=topic, msgtype=msgtype, msgdef=msgdef,
                 type_hash=self._ts.hash_rihs01(msgtype),
                 qos=QOS_LATCHED if topic in LATCHED_TOPICS else ()))
@@ -454,13 +515,13 @@ class RunLog:
             self._counts[topic] = 0
         log_ns = max(stamp_ns, self._last_ns)
         self._last_ns = log_ns
-        self._bag.write(channel, log_ns, bytes(self._ts.serialize_cdr(msg, _TYPES[topic])))
+        self._out.write(channel, log_ns, data)
         self._counts[topic] += 1
         if self._flush_ns is not None:
             if self._last_flush_ns is None:
                 self._last_flush_ns = log_ns
             elif log_ns - self._last_flush_ns >= self._flush_ns:
-                self._bag.flush()
+                self._out.flush()
                 self._last_flush_ns = log_ns
 
     def _header(self, stamp_ns: int, frame_id: str) -> Any:
@@ -558,6 +619,22 @@ class RunLog:
                                                    angular=self._vec(0.0, 0.0,
                                                                      cmd.omega_radps)))
 
+    def setup(self, stamp_s: float, setup: dict[str, Any]) -> None:
+        """What the run was set up with, to the latched `/walker/setup` (one JSON object: the
+        configuration, the controller, the loop's safety rules; SPEC 17.1)."""
+        text = json.dumps(setup, separators=(",", ":"), allow_nan=False)
+        self._write(TOPIC_SETUP, self._epoch_ns(stamp_s), self._String(data=text))
+
+    def tare(self, stamp_s: float, left: list[Wrench], right: list[Wrench]) -> None:
+        """The frames the tare used, to `/walker/tare`: `{"left": [...], "right": [...]}`, each
+        frame `[stamp, fx, fy, fz, tx, ty, tz]` (exact: JSON keeps every float64 digit)."""
+        def frames(ws: list[Wrench]) -> list[list[float]]:
+            return [[w.stamp_s, *w.force_n, *w.torque_nm] for w in ws]
+
+        text = json.dumps({"left": frames(left), "right": frames(right)},
+                          separators=(",", ":"), allow_nan=False)
+        self._write(TOPIC_TARE, self._epoch_ns(stamp_s), self._String(data=text))
+
     def record(self, rec: ControllerRecord, extra: dict[str, Any] | None = None) -> None:
         """One controller step to `/walker/record` (compact JSON, see `record_json`) and its
         state name to `/walker/state`, both at the record's stamp."""
@@ -605,21 +682,57 @@ class RunLog:
         ns = self._epoch_ns(stamp_s)
         T = self._ts.types
         Marker, ColorRGBA = T["visualization_msgs/msg/Marker"], T["std_msgs/msg/ColorRGBA"]
-        duration = T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
         header = self._header(ns, FRAME_MAP)
-        empty_points = []  # type: list[Any]
-        markers = [Marker(
-            header=header, ns="people", id=i, type=Marker.CYLINDER, action=Marker.ADD,
-            pose=self._Pose(position=self._Point(x=float(x), y=float(y), z=height_m / 2),
-                            orientation=self._quat(0.0)),
-            scale=self._vec(2 * radius_m, 2 * radius_m, height_m),
-            color=ColorRGBA(r=0.2, g=0.45, b=0.75, a=0.8), lifetime=duration,
-            frame_locked=False, points=empty_points, colors=[], texture_resource="",
-            texture=T["sensor_msgs/msg/CompressedImage"](
-                header=self._header(0, ""), format="", data=np.zeros(0, dtype=np.uint8)),
-            uv_coordinates=[], text="", mesh_resource="",
-            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
-                                                          data=np.zeros(0, dtype=np.uint8)),
-            mesh_use_embedded_materials=False)
+        markers = [self._marker(
+            header, "people", i, Marker.CYLINDER, Marker.ADD,
+            self._Pose(position=self._Point(x=float(x), y=float(y), z=height_m / 2),
+                       orientation=self._quat(0.0)),
+            self._vec(2 * radius_m, 2 * radius_m, height_m),
+            ColorRGBA(r=0.2, g=0.45, b=0.75, a=0.8))
             for i, (x, y) in enumerate(np.asarray(xy, dtype=np.float64).reshape(-1, 2))]
         self._write(TOPIC_PEOPLE, ns, T[MARKER_ARRAY](markers=markers))
+
+    def paths(self, rec: ControllerRecord) -> None:
+        """The latest plan of a record to `/walker/paths` (frame `base_link`, at the record's
+        stamp): a DELETEALL marker that clears the previous plan, then one LINE_STRIP per
+        path of `walker.io.plan_markers.plan_strips` (namespaces `level0`, `level1`, `tight`,
+        `selected`; `scale.x` is the line width)."""
+        ns = self._epoch_ns(rec.stamp_s)
+        T = self._ts.types
+        Marker = T["visualization_msgs/msg/Marker"]
+        header = self._header(ns, FRAME_BASE)
+        clear = self._marker(header, "", 0, Marker.LINE_STRIP, Marker.DELETEALL,
+                             self._Pose(position=self._Point(x=0.0, y=0.0, z=0.0),
+                                        orientation=self._quat(0.0)),
+                             self._vec(0.0, 0.0, 0.0),
+                             T["std_msgs/msg/ColorRGBA"](r=0.0, g=0.0, b=0.0, a=0.0))
+        markers = [clear, *(self._line_strip(header, strip) for strip in plan_strips(rec))]
+        self._write(TOPIC_PATHS, ns, T[MARKER_ARRAY](markers=markers))
+
+    def _line_strip(self, header: Any, strip: PathStrip) -> Any:
+        T = self._ts.types
+        Marker = T["visualization_msgs/msg/Marker"]
+        r, g, b, a = (float(c) for c in strip.rgba)
+        return self._marker(
+            header, strip.namespace, strip.index, Marker.LINE_STRIP, Marker.ADD,
+            self._Pose(position=self._Point(x=0.0, y=0.0, z=0.0), orientation=self._quat(0.0)),
+            self._vec(strip.width_m, 0.0, 0.0), T["std_msgs/msg/ColorRGBA"](r=r, g=g, b=b, a=a),
+            points=[self._Point(x=float(x), y=float(y), z=0.0) for x, y in strip.points])
+
+    def _marker(self, header: Any, namespace: str, index: int, kind: int, action: int,
+                pose: Any, scale: Any, color: Any, points: list[Any] | None = None) -> Any:
+        """A `visualization_msgs/Marker` with the given fields and every other one empty (no
+        lifetime: a marker stays until replaced or deleted)."""
+        T = self._ts.types
+        no_bytes = np.zeros(0, dtype=np.uint8)
+        return T["visualization_msgs/msg/Marker"](
+            header=header, ns=namespace, id=index, type=kind, action=action, pose=pose,
+            scale=scale, color=color,
+            lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
+            frame_locked=False, points=points if points is not None else [], colors=[],
+            texture_resource="",
+            texture=T["sensor_msgs/msg/CompressedImage"](header=self._header(0, ""), format="",
+                                                         data=no_bytes),
+            uv_coordinates=[], text="", mesh_resource="",
+            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="", data=no_bytes),
+            mesh_use_embedded_materials=False)

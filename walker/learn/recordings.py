@@ -45,8 +45,8 @@ import csv
 import math
 import re
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -57,9 +57,9 @@ from numpy.typing import NDArray
 
 from walker.core.kinematics import DiffDrive
 from walker.errors import ConfigError, RecordingError
+from walker.io.bags import open_bag
 from walker.io.ros_types import JOINT_STATE, ODOMETRY, WRENCH_STAMPED
 from walker.io.runlog import TOPIC_LEFT_WRENCH, TOPIC_ODOM, TOPIC_RIGHT_WRENCH
-from walker.optional import optional_import
 
 MOVEMENTS: tuple[str, ...] = (
     "forward", "backward", "back_forth", "turn360_left", "turn360_right", "left_right",
@@ -577,35 +577,9 @@ class _Stream:
     values: dict[str, NDArray[np.float64]]
 
 
-def _require_rosbags(path: Path) -> None:
-    # rosbags is optional: a CSV-only user never needs it.
-    optional_import("rosbags.highlevel", package="rosbags", needed_for="reading ROS bags",
-                    extra="ros", error=lambda message: _bad(path, message))
-
-
-@contextmanager
-def _open_bag(path: Path) -> Iterator[tuple[Any, Callable[[bytes, str], Any]]]:
-    """Open a bag: (reader with `topics`, `connections`, `messages()`, deserialize(raw, type)).
-
-    ROS 1 bags embed the definition of every type, so rosbags' AnyReader builds its types from
-    them. A ROS 2 bag (folder, or bare `.db3`/`.mcap` file) is read with the plain rosbag2
-    Reader and decoded with the ROS 2 Humble store: AnyReader would also parse and hash the
-    definitions of every other topic, and fails on some it does not know (service events of
-    `--all-services`, `pkg/srv/Name_Event`), although walker never reads them. The three types
-    walker decodes have the same layout in every ROS 2 distribution.
-    """
-    _require_rosbags(path)
-    from rosbags.highlevel import AnyReader
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
-
-    if path.suffix.lower() == ".bag":
-        with AnyReader([path]) as reader:
-            yield reader, reader.deserialize
-    else:
-        typestore = get_typestore(Stores.ROS2_HUMBLE)
-        with Reader(path) as reader:
-            yield reader, typestore.deserialize_cdr
+def _open_bag(path: Path) -> AbstractContextManager[tuple[Any, Callable[[bytes, str], Any]]]:
+    """Open a bag (`walker.io.bags.open_bag`); errors name the recording."""
+    return open_bag(path, error=lambda message: _bad(path, message))
 
 
 def _is_service_event(topic: str, msgtype: str | None) -> bool:

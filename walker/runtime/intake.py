@@ -7,13 +7,34 @@ of the scan decide whether they are stale (`SafetyConfig.ft_stale_s`, `lidar_sta
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from walker.core.messages import LaserScan, Odometry, Wrench
 from walker.runtime.loop_config import SafetyConfig
 from walker.runtime.robot_io import RobotIO
 from walker.runtime.run_stats import SafetyCounters
+
+
+def _f32(x: float) -> float:
+    return float(np.float32(x))
+
+
+def as_published(scan: LaserScan) -> LaserScan:
+    """The scan at float32, as `sensor_msgs/LaserScan` carries it (ranges, intensities, angles
+    and range limits): the controller sees exactly what the run log keeps, so a replay
+    reproduces the run bit for bit (SPEC 17.1). Float32 moves a range by at most 1 um at 20 m
+    and an angle by at most 0.2 urad."""
+    ranges = scan.ranges.astype(np.float32).astype(np.float64)
+    intensities = (None if scan.intensities is None
+                   else np.asarray(scan.intensities).astype(np.float32).astype(np.float64))
+    return dataclasses.replace(scan, angle_min=_f32(scan.angle_min),
+                               angle_increment=_f32(scan.angle_increment),
+                               range_min=_f32(scan.range_min), range_max=_f32(scan.range_max),
+                               ranges=ranges, intensities=intensities)
 
 
 def frame_problem(w: Wrench, max_force: float, max_torque: float) -> str | None:
@@ -71,6 +92,8 @@ class SensorIntake:
         self._seen = [math.nan, math.nan]  # stamp of the last frame looked at per handle
         self._ft_stale = False
         self._lidar_stale = False
+        self._raw_scan: LaserScan | None = None  # the IO's newest scan, and as published:
+        self._scan: LaserScan | None = None
 
     def read(self, now: float) -> CycleInputs:
         io, s, counters = self._io, self._safety, self._counters
@@ -99,6 +122,9 @@ class SensorIntake:
         counters.ft_stale_cycles += ft_stale
 
         scan = io.read_scan()
+        if scan is not None and scan is not self._raw_scan:
+            self._raw_scan, self._scan = scan, as_published(scan)
+        scan = self._scan if scan is not None else None
         lidar_age = now - scan.stamp_s if scan is not None else math.inf
         lidar_stale = lidar_age > s.lidar_stale_s
         if lidar_stale and not self._lidar_stale:

@@ -2,7 +2,8 @@
 
 `LogThread` serialises and writes in a background thread, in call order (a full disk counts
 errors and never stops the loop). `LogFanOut` decides per cycle what is new: the F/T pair, the
-scan, the odometry, the simulator's ground truth, the controller's record and the command.
+scan, the odometry, the simulator's ground truth, the controller's record, the paths of its
+plan when it planned (`paths`, for viewers: SPEC 17.2) and the command.
 """
 
 from __future__ import annotations
@@ -12,9 +13,8 @@ import queue
 import threading
 from typing import Any
 
-from walker.core.messages import Command
-from walker.core.record import ControllerRecord
-from walker.runtime.intake import CycleInputs
+from walker.core.messages import Wrench
+from walker.runtime.cycle import CycleOutcome
 from walker.runtime.robot_io import RobotIO, SupportsGroundTruth
 
 
@@ -31,6 +31,10 @@ class LogThread:
 
     def put(self, method: str, *args: Any) -> None:
         self._queue.put((method, args))
+
+    def accepts(self, method: str) -> bool:
+        """Whether the log has `method` (a stand-in log may lack the optional ones)."""
+        return callable(getattr(self._log, method, None))
 
     def _run(self) -> None:
         while True:
@@ -52,6 +56,27 @@ class LogThread:
         self._log.close()
 
 
+def stepped_on(out: CycleOutcome) -> dict[str, Any]:
+    """What the controller was stepped on, exact (JSON keeps every float64 digit), so a replay
+    steps it on the same (SPEC 17.1): both F/T frames `[stamp, fx, fy, fz, tx, ty, tz]` (the
+    log's wrench topics carry a pair at one stamp), the scan's stamp (its message is in the
+    log), the odometry `[stamp, v, omega, x, y, yaw]` and the map pose (null: none)."""
+    inputs, pose = out.inputs, out.map_pose
+
+    def frame(w: Wrench | None) -> list[float] | None:
+        return None if w is None else [w.stamp_s, *w.force_n, *w.torque_nm]
+
+    return {
+        "left": frame(inputs.left),
+        "right": frame(inputs.right),
+        "scan": inputs.scan.stamp_s if inputs.scan is not None else None,
+        # The odometry whole: its yaw does not survive a quaternion bit for bit.
+        "odom": ([odom.stamp_s, odom.v_mps, odom.omega_radps, odom.x_m, odom.y_m, odom.yaw_rad]
+                 if (odom := inputs.odom) is not None else None),
+        "map_pose": [pose.x_m, pose.y_m, pose.yaw_rad] if pose is not None else None,
+    }
+
+
 class LogFanOut:
     """Writes each new message of a cycle once (frames, scans and odometry by their stamps)."""
 
@@ -62,10 +87,12 @@ class LogFanOut:
         self._scan = math.nan
         self._odom = -math.inf
         self._truth_stamp = -math.inf
+        self._seq = 0  # cycles run (k counts deadlines, and skips those an overrun missed)
+        self._paths = writer.accepts("paths")
 
-    def cycle(self, k: int, start: float, inputs: CycleInputs, rec: ControllerRecord | None,
-              gate: str | None, cmd: Command) -> None:
+    def cycle(self, k: int, start: float, dt: float, out: CycleOutcome) -> None:
         put = self._writer.put
+        inputs, rec, gate, cmd = out.inputs, out.record, out.gate, out.command
         left, right, scan, odom = inputs.left, inputs.right, inputs.scan, inputs.odom
         newest = inputs.newest_ft_stamp
         if inputs.fresh and left is not None and right is not None and newest > self._ft:
@@ -83,5 +110,9 @@ class LogFanOut:
                 put("ground_truth", *truth)
                 self._truth_stamp = truth[0]
         if rec is not None:
-            put("record", rec, {"gate": gate, "cycle": k})
+            put("record", rec, {"gate": gate, "cycle": k, "seq": self._seq, "dt": dt,
+                                "in": stepped_on(out)})
+            if self._paths and rec.planned:
+                put("paths", rec)
         put("command", start, cmd)
+        self._seq += 1

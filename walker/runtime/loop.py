@@ -59,6 +59,7 @@ and file writes stay off the real-time thread), in call order.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import threading
@@ -68,11 +69,12 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from walker.control.protocol import LoopController
-from walker.core.config import LimitsConfig
-from walker.core.messages import Command, Odometry, Wrench
+from walker.core.config import LimitsConfig, config_to_dict
+from walker.core.messages import Command, Wrench
 from walker.core.record import ControllerRecord
-from walker.errors import ConfigError, HardwareError, InputError
+from walker.errors import ConfigError, HardwareError
 from walker.hardware.interfaces import SensorCounters
+from walker.runtime.cycle import control_cycle
 from walker.runtime.intake import CycleInputs, SensorIntake, frame_problem
 from walker.runtime.log_fanout import LogFanOut, LogThread
 from walker.runtime.loop_config import LoopConfig, SafetyConfig
@@ -196,8 +198,10 @@ class ControlLoop:
         on_cycle: Callable[[CycleStatus], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        describe: dict[str, Any] | None = None,
     ) -> None:
         self.io = io
+        self.describe = dict(describe or {})
         self.controller = controller
         self.safety = safety or SafetyConfig()
         if limits is not None and limits != controller.config.limits:
@@ -212,6 +216,15 @@ class ControlLoop:
         self.status: CycleStatus | None = None
         self.armed = False
         self.counters = SafetyCounters()
+
+    def setup_json(self) -> dict[str, Any]:
+        """What the run log's `/walker/setup` holds (SPEC 17.1): the controller's configuration,
+        the safety rules and the loop's settings, and what the caller describes (the
+        `--controller`, the scenario and seed, the map), so the run can be replayed."""
+        return {"format": 1, **self.describe,
+                "config": config_to_dict(self.controller.config),
+                "safety": dataclasses.asdict(self.safety),
+                "loop": dataclasses.asdict(self.loop_config)}
 
     # ---- start-up ----------------------------------------------------------------------------
     def _wait_for_streams(self, stop: threading.Event) -> None:
@@ -280,6 +293,8 @@ class ControlLoop:
         result: LoopResult | None = None
         try:
             self.io.open()
+            if writer is not None and hasattr(self._log, "setup"):
+                writer.put("setup", self._clock(), self.setup_json())
             self._wait_for_streams(stop)
             if confirm_tare is not None and not stop.is_set():
                 confirm_tare()
@@ -287,6 +302,8 @@ class ControlLoop:
                 left, right = self._collect_tare(stop)
                 if not stop.is_set():
                     self.controller.tare(left, right)
+                    if writer is not None and hasattr(self._log, "tare"):
+                        writer.put("tare", self._clock(), left, right)
             if self.loop_config.switch_interval_s is not None:
                 sys.setswitchinterval(self.loop_config.switch_interval_s)
             result = self._cycles(duration_s, stop, writer)
@@ -370,25 +387,11 @@ class ControlLoop:
                     problem = io.fault()
                     if problem is not None:
                         raise _Fault(problem)
-                inputs = intake.read(start)
-                if inputs.ft_stale_began:
-                    ctl.reset()  # no old velocity may resume when frames come back
-                rec: ControllerRecord | None = None
-                raw = ZERO
-                if rules.controller_may_step(inputs):
-                    base = inputs.odom if inputs.odom is not None else Odometry(start)
-                    try:
-                        rec = ctl.step(inputs.left, inputs.right, inputs.scan,
-                                       replace(base, stamp_s=start), dt,
-                                       map_pose=read_map_pose() if read_map_pose else None)
-                        raw = rec.command
-                    except InputError:
-                        counters.input_errors += 1
-                raw, cmd, gate = rules.apply(inputs, rec, raw)
-                io.send_command(cmd)
-                ctl.command_sent(cmd)
+                out = control_cycle(ctl, intake, rules, counters, io.send_command, start, dt,
+                                    read_map_pose)
                 sent = clock()
-                rules.sent(cmd)
+                inputs, rec, raw, cmd, gate = (out.inputs, out.record, out.controller_command,
+                                               out.command, out.gate)
                 # Latency and phase from the newest frame, in cycles that brought one.
                 newest = inputs.newest_ft_stamp
                 paired = inputs.fresh and inputs.left is not None and inputs.right is not None
@@ -396,7 +399,7 @@ class ControlLoop:
                     sched.frame_seen(start, newest)
                 stats.command_sent(cmd, sent - newest if paired else None)
                 if fanout is not None:
-                    fanout.cycle(sched.k, start, inputs, rec, gate, cmd)
+                    fanout.cycle(sched.k, start, dt, out)
                 if rec is not None:
                     stats.controller_stepped(rec, dt)
                 status = CycleStatus.of(sched.k, start - t0, rec, raw, cmd, gate, inputs)

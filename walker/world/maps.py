@@ -184,6 +184,12 @@ class OccupancyMap:
         c, s = math.cos(self.origin.yaw_rad), math.sin(self.origin.yaw_rad)
         return self.origin.x_m + c * u - s * v, self.origin.y_m + s * u + c * v
 
+    def occupied_points(self) -> NDArray[np.float64]:
+        """Map-frame centres (n, 2) of the occupied cells, for static-map fusion (SPEC 7)."""
+        rows, cols = np.nonzero(self.occupied)
+        x, y = self.cell_to_world(rows, cols)
+        return np.stack([x, y], axis=1)
+
     @property
     def corners_m(self) -> NDArray[np.float64]:
         """The grid's four corners in the map frame (m), shape (4, 2), counter-clockwise in the
