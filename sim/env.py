@@ -232,6 +232,8 @@ class SimEnv:
         self._observing = False  # clearance and tilt from the first drive command on
         self._clearance_timer = RateTimer(CLEARANCE_HZ, engine.time_s)
         self.collisions = 0
+        self.collision_starts: list[tuple[float, float, float]] = []
+        """(t, x, y) of the robot's true pose where each counted collision began, s and m."""
         self._in_contact = False
         self.clearance: dict[str, list[float]] = {k: [] for k in CLEARANCE_FIELDS}
         self.last_clearance = math.inf
@@ -319,6 +321,7 @@ class SimEnv:
                        or self._walls.check(pose.x_m, pose.y_m, pose.yaw_rad))
             if contact and not self._in_contact:
                 self.collisions += 1
+                self.collision_starts.append((t, pose.x_m, pose.y_m))
             self._in_contact = contact
             if self.people is not None:
                 self.people.check_contacts()
@@ -368,8 +371,6 @@ class SimEnv:
 
 def occupied_points(occ_map: OccupancyMap) -> NDArray[np.float64]:
     """Map-frame centres (n, 2) of a map's occupied cells, for static-map fusion (SPEC 7)."""
-    rows, cols = np.nonzero(occ_map.occupied)
-    x, y = occ_map.cell_to_world(rows, cols)
-    return np.stack([x, y], axis=1)
+    return occ_map.occupied_points()
 
 

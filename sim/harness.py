@@ -58,6 +58,7 @@ from walker.sim.rollator_params import RollatorParams, controller_config
 from walker.sim.scenario import Scenario
 from walker.sim.user import HandForces
 from walker.world.maps import OccupancyMap
+from walker.world.plan_cycle import resolve_map
 
 CONTROL_HZ = 100.0
 SNAPSHOT_S = 1.0
@@ -137,6 +138,9 @@ class RunResult:
     controller: str = DEFAULT_CONTROLLER
     cycle_s: NDArray[np.float64] = field(default_factory=lambda: np.empty(0), repr=False)
     """Wall time of each controller step, s (the simulated clock does not show it)."""
+    collision_starts: tuple[tuple[float, float, float], ...] = field(default=(), repr=False)
+    """(t, x, y) where each counted wall collision began: simulated time, s, and the robot's
+    true map-frame pose, m (for plots; `outcome.collisions` counts them)."""
 
     @property
     def real_time_factor(self) -> float:
@@ -266,7 +270,8 @@ class SimRun:
         return RunResult(sc, self.seed, float(book.t_end), wall, trace, tuple(book.snapshots),
                          outcome, self.occ_map, book.clearance_arrays(), gates=book.gates,
                          people=book.people_arrays(), controller=self.controller,
-                         cycle_s=np.asarray(controller.cycle_s, dtype=np.float64))
+                         cycle_s=np.asarray(controller.cycle_s, dtype=np.float64),
+                         collision_starts=tuple(self.env.collision_starts))
 
 
 SIM_SAFETY = SafetyConfig(tare_s=TARE_S - 0.05)
@@ -292,11 +297,15 @@ def build_sim_loop(env: SimEnv, config: WalkerConfig, seed: int, *, log: Any | N
     config = controller_config(env.rollator_params or RollatorParams(), config)
     io = SimClockIO(env, seed, fuse_map=sc.fuse_map)
     static = occupied_points(env.occ_map) if sc.fuse_map else None
-    controller = TimedController(make_controller(controller, config, static))
+    spec = controller
+    controller = TimedController(make_controller(spec, config, static))
     book = _Book(sc, env, io, controller, on_cycle)
     book.log = log
+    describe = {"controller": spec, "clock": "sim", "scenario": sc.name, "seed": seed,
+                "map": str(resolve_map(sc.map).resolve()), "fuse_map": sc.fuse_map}
     loop = ControlLoop(io, controller, safety=SIM_SAFETY, loop=SIM_LOOP, log=log,
-                       on_armed=on_armed, on_cycle=book.cycle, clock=io.clock, sleep=io.sleep)
+                       on_armed=on_armed, on_cycle=book.cycle, clock=io.clock, sleep=io.sleep,
+                       describe=describe)
     return io, controller, loop, book
 
 

@@ -171,98 +171,19 @@ def plan_figure(report: PlanReport) -> Any:
     return fig
 
 
-
-
-STATE_COLOURS = {"normal": "tab:green", "observing": "gold", "assistive": "tab:purple",
-                 "idle": "tab:red"}
-
-
-PERSON_COLOUR = "tab:cyan"
-BOX_COLOUR = "tab:brown"
-
-
-def draw_people(ax: Any, result: Any) -> None:
-    """People's tracks (SPEC 15): a line per person, a dot every second, their body where the
-    run ended; boxes that appeared, labelled with the time they did."""
-    from matplotlib.patches import Circle, Polygon
-
-    people = getattr(result, "people", None) or {}
-    xy = people.get("xy")
-    if xy is not None and xy.size:
-        t = people["t"]
-        every = np.flatnonzero(np.diff(np.floor(t), prepend=-1.0) > 0)
-        radius = float(getattr(result, "person_radius_m", 0.23))
-        for i in range(xy.shape[1]):
-            track = xy[:, i, :]
-            ax.plot(track[:, 0], track[:, 1], color=PERSON_COLOUR, lw=1.0, alpha=0.8,
-                    label="people" if i == 0 else None)
-            ax.scatter(track[every, 0], track[every, 1], s=4, color=PERSON_COLOUR)
-            ax.add_patch(Circle(tuple(track[-1]), radius, fill=False, color=PERSON_COLOUR))
-    for spec in getattr(result.scenario, "obstacles", ()):
-        sx, sy, _ = spec.extent_m
-        corners = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) / 2
-        pts = to_map(corners, float(spec.center[0]), float(spec.center[1]), spec.yaw_rad)
-        ax.add_patch(Polygon(pts, closed=True, color=BOX_COLOUR, alpha=0.6))
-        ax.annotate(f"box at {spec.at_s:g} s", tuple(pts[2]), fontsize=7, color=BOX_COLOUR)
-
-
-def plot_run(result: Any, path: str | Path) -> Path:
-    """The thesis' run figure for a `walker sim` result: trajectory with cluster snapshots on the
-    map (and the people's tracks and appearing boxes, SPEC 15), force and torque, and velocities
-    (admittance vs command vs real) over time."""
-    from walker.core.record import STATES
+def plot_run(result: Any, path: str | Path, rollator: Any | None = None) -> Path:
+    """Write the run figure of a `walker sim` result to `path` (format by suffix): the map
+    around the run with the path, footprints, goal regions, clusters, collisions, near misses
+    and people, and the time series with the controller state as bands
+    (`walker.viz.run_figure`, SPEC 17.3). `rollator`: the simulated `RollatorParams`, for the
+    footprint (the defaults if None)."""
+    from walker.viz.run_figure import run_figure
 
     plt = pyplot()
-    tr = result.trace
-    fig = plt.figure(figsize=(13, 8))
-    grid = fig.add_gridspec(3, 2, width_ratios=(1.1, 1.0))
-    ax_map = fig.add_subplot(grid[:, 0])
-    fused = bool(getattr(result.scenario, "fuse_map", False))
-    draw_map(ax_map, result.occ_map, fused=fused)
-    states = tr["state"].astype(int)
-    for i, name in enumerate(STATES):
-        sel = states == i
-        if sel.any():
-            ax_map.scatter(tr["x"][sel], tr["y"][sel], s=2, color=STATE_COLOURS[name], label=name)
-    for pose, rec in result.snapshots:
-        x, y, yaw = pose
-        for li, level in enumerate(rec.levels):
-            for c in level.clusters:
-                s = np.linspace(0, path_length(c.phi_rad, c.level_radius_m), 30)
-                pts = to_map(path_points(c.phi_rad, c.level_radius_m, s), x, y, yaw)
-                ax_map.plot(pts[:, 0], pts[:, 1], color=LEVEL_COLOURS[li % 4], lw=0.8, alpha=0.6)
-    draw_people(ax_map, result)
-    pad = 1.5
-    ax_map.set_xlim(tr["x"].min() - pad - 2, tr["x"].max() + pad + 2)
-    ax_map.set_ylim(tr["y"].min() - pad - 2, tr["y"].max() + pad + 2)
-    ax_map.set_aspect("equal")
-    note = "; the static map (blue) is fused into the local grid (SPEC 7)" if fused else ""
-    ax_map.set_title(f"{result.scenario.name} (seed {result.seed}): trajectory, clusters every "
-                     f"second and at state changes{note}", fontsize=9, wrap=True)
-    ax_map.legend(loc="upper right", fontsize=7, markerscale=4)
-    t = tr["t"]
-    ax_f = fig.add_subplot(grid[0, 1])
-    ax_f.plot(t, tr["force"], label="F_h (N)")
-    ax_f.plot(t, tr["torque"], label="tau_h (N·m)")
-    ax_f.set_ylabel("input")
-    ax_f.legend(fontsize=7)
-    ax_v = fig.add_subplot(grid[1, 1], sharex=ax_f)
-    ax_v.plot(t, tr["u_d"], label="u_d admittance")
-    ax_v.plot(t, tr["u_cmd"], "--", label="u_cmd command")
-    ax_v.plot(t, tr["v_true"], ":", label="v real")
-    ax_v.set_ylabel("m/s")
-    ax_v.legend(fontsize=7)
-    ax_w = fig.add_subplot(grid[2, 1], sharex=ax_f)
-    ax_w.plot(t, tr["omega_d"], label="omega_d admittance")
-    ax_w.plot(t, tr["omega_cmd"], "--", label="omega_cmd command")
-    ax_w.plot(t, tr["omega_true"], ":", label="omega real")
-    ax_w.set_ylabel("rad/s")
-    ax_w.set_xlabel("t (s)")
-    ax_w.legend(fontsize=7)
-    for ax in (ax_f, ax_v, ax_w):
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
+    fig = run_figure(result, rollator)
     out = Path(path)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    try:
+        fig.savefig(out, dpi=110)
+    finally:
+        plt.close(fig)
     return out
