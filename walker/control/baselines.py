@@ -1,4 +1,4 @@
-"""Pure admittance, the baseline of a plain force-controlled walker (SPEC 16.2).
+"""Pure admittance, the baseline of a plain force-controlled walker (SPEC 16.3).
 
 The identified admittance (SPEC 3) with its identified damping turns the handle forces into
 the command, and nothing else does: no planner, no states, no guidance. It is what a rollator
