@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from typing import Annotated
@@ -29,6 +30,8 @@ def compare_command(
                                        "for every controller).")] = 3,
     jobs: Annotated[int, typer.Option(
         help="Parallel processes, at most one per CPU and per run.")] = 2,
+    duration: Annotated[float | None, typer.Option(
+        help="Override every scenario's duration, s.")] = None,
     params: Annotated[Path | None, typer.Option(help="Admittance params.yaml.")] = None,
     config: Annotated[Path | None, typer.Option("--config", "-c",
                                                 help="Controller configuration YAML.")] = None,
@@ -52,10 +55,14 @@ def compare_command(
 
     if seeds < 1:
         raise InputError(f"--seeds must be >= 1, got {seeds}")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise InputError(f"--duration must be > 0 s, got {duration}")
     specs = [checked_controller(c) for c in (controller or DEFAULT_CONTROLLERS)]
     out = None if no_figure else check_plot_path(figure or Path("compare.png"))
     chosen = ([find_scenario(n) for n in scenarios] if scenarios else
               [sc for sc in builtin_scenarios().values() if sc.thesis])
+    if duration is not None:
+        chosen = [sc.with_duration(duration) for sc in chosen]
     cfg = effective_config(config, params)
     console = Console(stderr=True)
     t0 = time.perf_counter()

@@ -62,7 +62,7 @@ def test_a_reckless_plugged_controller_stops_short_of_the_wall(users_module):
 def test_the_baselines_walk_straight_ahead(tmp_path):
     figure = tmp_path / "compare.png"
     r = runner.invoke(app, ["sim", "compare", "forward-medium", "--seeds", "1", "--json",
-                            "--figure", str(figure)])
+                            "--duration", "6", "--figure", str(figure)])
     assert r.exit_code == 0, r.output
     d = json.loads(r.stdout.strip().splitlines()[-1])
     got = {c["controller"]: c for c in d["controllers"]}

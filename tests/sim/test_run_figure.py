@@ -193,8 +193,8 @@ def test_collisions_are_recorded_and_marked_where_they_began(collision_run, clea
         assert (x, y) == pytest.approx((tr["x"][i], tr["y"][i]), abs=0.05)
     f = figure(collision_run)
     (marker,) = f.gid(f.map, "collision")
-    assert list(zip(marker.get_xdata(), marker.get_ydata(), strict=True)) == pytest.approx(
-        [(x, y) for _, x, y in starts])
+    assert list(marker.get_xdata()) == pytest.approx([x for _, x, _ in starts])
+    assert list(marker.get_ydata()) == pytest.approx([y for _, _, y in starts])
     assert len(f.gid(f.map, "collision_footprint")) == len(starts)
     assert clear_run.collision_starts == ()
     g = figure(clear_run)
