@@ -21,6 +21,7 @@ inside a flush needs `walker log recover` first, which the error says.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -45,6 +46,7 @@ from walker.io.runlog import (
     TOPIC_SCAN,
     TOPIC_SETUP,
     TOPIC_TARE,
+    seconds_ns,
 )
 
 _NS = 1_000_000_000
@@ -89,6 +91,9 @@ class RecordedRun:
     """The simulator's true pose (t, x, y, yaw), for figures only."""
     origin_ns: int = 0
     """Nanoseconds to subtract from a header stamp for the loop clock (in ns)."""
+    scan_by_ns: dict[int, LaserScan] = field(default_factory=dict)
+    """The scans by their stamp in integer ns of the loop clock (`walker.io.runlog.seconds_ns`
+    of the loop's stamp), for an exact look-up."""
 
     @property
     def is_walker_log(self) -> bool:
@@ -96,9 +101,11 @@ class RecordedRun:
         return (self.setup is not None and self.tare is not None and bool(self.records)
                 and all(k in self.records[0] for k in ("seq", "dt", "in")))
 
-    def key(self, stamp_s: float) -> int:
-        """The nanosecond key a loop stamp was written under (`walker.io.runlog`)."""
-        return round(stamp_s * 1e9)
+    def scan_at(self, stamp_s: float) -> LaserScan | None:
+        """The scan the loop stamped `stamp_s`, with that exact float stamp (None: not in the
+        log)."""
+        scan = self.scan_by_ns.get(seconds_ns(stamp_s))
+        return None if scan is None else dataclasses.replace(scan, stamp_s=stamp_s)
 
 
 def _custom_data(path: Path) -> dict[str, str]:
@@ -211,6 +218,7 @@ def _read(p: Path, topics: ReplayTopics, custom: dict[str, str]) -> RecordedRun:
                 run.right.append(_wrench(t, msg))
             elif topic == topics.scan:
                 run.scans.append(_scan(t, msg))
+                run.scan_by_ns[ns - origin] = run.scans[-1]
             elif topic == topics.odom:
                 run.odoms.append(_odometry(t, msg))
             elif topic == topics.cmd_vel and conn.msgtype == TWIST:

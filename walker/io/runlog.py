@@ -179,9 +179,9 @@ class GridMap(Protocol):
     def origin(self) -> Pose2D: ...
 
 
-def _seconds_ns(seconds: float) -> int:
+def seconds_ns(seconds: float) -> int:
     """Seconds as integer nanoseconds, whole seconds apart so that large values (wall-clock
-    times) stay exact to the nanosecond."""
+    times) stay exact to the nanosecond; a stamp's key in the log (`walker.io.log_reader`)."""
     whole = math.floor(seconds)
     return int(whole) * _NS + int(round((seconds - whole) * _NS))
 
@@ -189,7 +189,7 @@ def _seconds_ns(seconds: float) -> int:
 def _stamp_ns(stamp_s: float) -> int:
     if not (isinstance(stamp_s, (int, float)) and math.isfinite(stamp_s) and stamp_s >= 0):
         raise WalkerError(f"run log: stamps must be finite seconds >= 0, got {stamp_s!r}")
-    return _seconds_ns(stamp_s)
+    return seconds_ns(stamp_s)
 
 
 def _num(x: float | None) -> float | None:
@@ -353,7 +353,7 @@ class RunLog:
                 raise WalkerError(f"{self.path}: exists and is not a bag folder; refusing to "
                                   "overwrite it")
             shutil.rmtree(self.path)
-        self._wall_ns = time.time_ns() if wall_start_s is None else _seconds_ns(wall_start_s)
+        self._wall_ns = time.time_ns() if wall_start_s is None else seconds_ns(wall_start_s)
         self._bag: BagWriter | None = None
         if self.path is not None:
             try:

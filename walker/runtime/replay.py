@@ -70,22 +70,11 @@ class ReplayIO:
 
 
 class _Stream:
-    """One recorded stream: by nanosecond key (exact look-up) and by time (latest by then)."""
+    """One recorded stream, looked up by time: the latest message stamped by then."""
 
     def __init__(self, messages: Sequence[M]) -> None:
         self.messages = list(messages)
         self.stamps = [m.stamp_s for m in self.messages]
-        self.by_key = {round(s * 1e9): m for s, m in zip(self.stamps, self.messages,
-                                                          strict=True)}
-
-    def exact(self, stamp_s: float | None, what: str) -> Any:
-        if stamp_s is None:
-            return None
-        msg = self.by_key.get(round(stamp_s * 1e9))
-        if msg is None:
-            raise InputError(f"the log's records name a {what} at {stamp_s!r} s that the "
-                             f"log does not hold (a log cut short, or edited?)")
-        return dataclasses.replace(msg, stamp_s=stamp_s)  # the loop's exact float stamp
 
     def latest(self, t_s: float) -> Any:
         i = bisect.bisect_right(self.stamps, t_s + 1e-9) - 1
@@ -224,6 +213,16 @@ class ReplayResult:
         }
 
 
+def _scan_at(run: RecordedRun, stamp_s: float | None) -> LaserScan | None:
+    if stamp_s is None:
+        return None
+    scan = run.scan_at(stamp_s)
+    if scan is None:
+        raise InputError(f"{run.path}: a record names a scan at {stamp_s!r} s that the log "
+                         "does not hold (a log cut short, or edited?)")
+    return scan
+
+
 def _frame(values: list[float] | None) -> Wrench | None:
     if values is None:
         return None
@@ -332,7 +331,7 @@ def replay(run: RecordedRun, config: WalkerConfig | None = None, controller: str
                 previous_t = tj
             inn = rec.get("in") or {}
             io.left, io.right = _frame(inn.get("left")), _frame(inn.get("right"))
-            io.scan = scans.exact(inn.get("scan"), "scan")
+            io.scan = _scan_at(run, inn.get("scan"))
             odom = inn.get("odom")
             io.odom = Odometry(*odom) if odom else None
             pose = inn.get("map_pose")
