@@ -116,13 +116,14 @@ def test_sim_live_serves_the_run_logs_channels_to_a_foxglove_client(tmp_path):
     # The run log holds the same channels with the same schemas ...
     in_bag = bag_channels(bag)
     assert {t: in_bag.get(t) for t in channels} == channels
-    # ... and the planner's paths at every planning step of the loop.
+    # ... and the planner's paths, from planning steps at most 10 Hz (SPEC 17.2).
     with AnyReader([bag]) as reader:
         counts = {name: info.msgcount for name, info in reader.topics.items()}
         records = [c for c in reader.connections if c.topic == "/walker/record"]
         planned = sum(json.loads(reader.deserialize(raw, c.msgtype).data)["planned"]
                       for c, _, raw in reader.messages(connections=records))
-    assert counts["/walker/paths"] == planned > 100
+    assert planned > 100
+    assert 10 * (result["sim_time_s"] - 0.5) * 0.8 <= counts["/walker/paths"] < planned / 2
     # Paced: the wall clock took about as long as the simulated run (the tare is not paced).
     assert result["wall_time_s"] >= result["sim_time_s"] - 0.5
 
@@ -134,7 +135,8 @@ def test_run_live_without_a_log_and_without_a_client():
     assert URL.search(r.stderr) and "foxglove_layout.json" in r.stderr
     d = json.loads(r.stdout)
     assert d["log"] is None
-    assert d["log_counts"]["/map"] == 1 and d["log_counts"]["/walker/paths"] > 10
+    # 1 s of cycles: the paths at most every 0.1 s, and at each change of state or cluster.
+    assert d["log_counts"]["/map"] == 1 and 5 <= d["log_counts"]["/walker/paths"] <= 15
 
 
 def test_missing_foxglove_is_one_line_naming_the_extra(monkeypatch):

@@ -50,7 +50,7 @@ def _json(result):
 
 def test_a_reckless_plugged_controller_stops_short_of_the_wall(users_module):
     r = runner.invoke(app, ["sim", "push-into-wall-25n-0deg", "--controller", users_module,
-                            "--json"])
+                            "--duration", "8", "--json"])
     d = _json(r)
     assert d["controller"] == users_module
     assert d["collisions"] == 0 and d["min_clearance_m"] > 0.05

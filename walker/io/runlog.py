@@ -19,8 +19,8 @@ a run log as they read a demonstration:
     /map                  nav_msgs/msg/OccupancyGrid        `map` or `occupancy_map=` (latched)
     /walker/record        std_msgs/msg/String               `record`: one compact JSON object
     /walker/state         std_msgs/msg/String               `record`: the state name
-    /walker/paths         visualization_msgs/msg/MarkerArray `paths` (the loop, at every
-                                                            planning step): the cluster paths
+    /walker/paths         visualization_msgs/msg/MarkerArray `paths` (the loop, planning
+                                                            steps at most 10 Hz): the paths
                                                             as line strips, frame base_link
     /tf_static            tf2_msgs/msg/TFMessage            base_link -> laser from
                                                             `laser_mount=` (latched)
@@ -141,7 +141,7 @@ LOOP_TOPICS: dict[str, str] = {TOPIC_SETUP: STRING, TOPIC_TARE: STRING}
 (configuration, controller, safety rules; latched) and the tare's frames."""
 VIEW_TOPICS: dict[str, str] = {TOPIC_PATHS: MARKER_ARRAY, TOPIC_TF_STATIC: TF_MESSAGE}
 """What a viewer needs beyond the data (SPEC 17.2): the planner's paths (`paths`, which the
-loop writes at every planning step) and the lidar's mount (`laser_mount=`)."""
+loop writes from planning steps, at most 10 Hz) and the lidar's mount (`laser_mount=`)."""
 _TYPES = {**TOPICS, **SIM_TOPICS, **LOOP_TOPICS, **VIEW_TOPICS}
 
 LATCHED_TOPICS = frozenset({TOPIC_MAP, TOPIC_SETUP, TOPIC_TF_STATIC})

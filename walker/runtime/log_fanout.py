@@ -77,6 +77,12 @@ def stepped_on(out: CycleOutcome) -> dict[str, Any]:
     }
 
 
+PATHS_PERIOD_S = 0.1
+"""The planner's paths are written at most this often (and whenever the state or the selected
+cluster changes): 10 Hz is plenty to watch, and building the markers is the log's dearest
+message (about 1.4 ms each)."""
+
+
 class LogFanOut:
     """Writes each new message of a cycle once (frames, scans and odometry by their stamps)."""
 
@@ -89,6 +95,15 @@ class LogFanOut:
         self._truth_stamp = -math.inf
         self._seq = 0  # cycles run (k counts deadlines, and skips those an overrun missed)
         self._paths = writer.accepts("paths")
+        self._paths_at = -math.inf
+        self._paths_key: tuple[Any, ...] | None = None
+
+    def _paths_due(self, rec: Any) -> bool:
+        key = (rec.state, rec.selected)
+        if rec.stamp_s - self._paths_at < PATHS_PERIOD_S and key == self._paths_key:
+            return False
+        self._paths_at, self._paths_key = rec.stamp_s, key
+        return True
 
     def cycle(self, k: int, start: float, dt: float, out: CycleOutcome) -> None:
         put = self._writer.put
@@ -112,7 +127,7 @@ class LogFanOut:
         if rec is not None:
             put("record", rec, {"gate": gate, "cycle": k, "seq": self._seq, "dt": dt,
                                 "in": stepped_on(out)})
-            if self._paths and rec.planned:
+            if self._paths and rec.planned and self._paths_due(rec):
                 put("paths", rec)
         put("command", start, cmd)
         self._seq += 1
