@@ -29,8 +29,8 @@ import numpy as np
 from walker.control.loading import controller_name
 from walker.core.config import WalkerConfig
 from walker.errors import InputError
-from walker.sim.battery import randomised
-from walker.sim.harness import SimRun
+from walker.sim.battery import run_task
+from walker.sim.battery_tasks import BatteryTask
 from walker.sim.metrics import CLEARANCE_SEARCH_M
 from walker.sim.parallel import run_tasks
 from walker.sim.scenario import Scenario
@@ -112,12 +112,6 @@ class Comparison:
         }
 
 
-def _run(task: tuple[Scenario, int, WalkerConfig, str]) -> dict[str, Any]:
-    scenario, seed, config, controller = task
-    return SimRun(randomised(scenario, seed), config, seed=seed, controller=controller).run(
-    ).to_json()
-
-
 def compare(controllers: Sequence[str], scenarios: Sequence[Scenario], seeds: int, jobs: int,
             config: WalkerConfig | None = None,
             on_done: Callable[[dict[str, Any]], None] | None = None) -> Comparison:
@@ -126,10 +120,10 @@ def compare(controllers: Sequence[str], scenarios: Sequence[Scenario], seeds: in
     names = tuple(controller_name(c) for c in controllers)
     if len(set(names)) != len(names):
         raise InputError(f"--controller: each controller once, got {', '.join(controllers)}")
-    tasks = [(sc, seed, config, spec) for spec in controllers for sc in scenarios
+    tasks = [BatteryTask(sc, seed, config, spec) for spec in controllers for sc in scenarios
              for seed in range(seeds)]
     runs: dict[tuple[str, str], list[dict[str, Any]]] = {}
-    for out in run_tasks(_run, tasks, jobs):
+    for out in run_tasks(run_task, tasks, jobs):
         runs.setdefault((out["controller"], out["scenario"]), []).append(out)
         if on_done is not None:
             on_done(out)

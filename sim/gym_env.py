@@ -42,6 +42,7 @@ from walker.core.config import WalkerConfig
 from walker.core.messages import Command, LaserScan, Odometry, Wrench
 from walker.errors import ConfigError, InputError, ScenarioError, SimulationError
 from walker.optional import optional_import
+from walker.runtime.cycle import decide_cycle
 from walker.runtime.intake import CycleInputs, SensorIntake, frame_problem
 from walker.runtime.run_stats import SafetyCounters
 from walker.runtime.safety_rules import ZERO, SafetyRules
@@ -319,28 +320,13 @@ class RollatorEnv(gym.Env):
     def _control(self) -> tuple[str, str | None]:
         """One cycle of the loop (`walker.runtime.loop`): the controller behind its safety
         layer, then the loop's gates; the command goes to the drives. (shield reason, gate)."""
-        sim, inputs, ctl = self.sim, self._inputs, self._controller
-        start = sim.time_s
+        start = self.sim.time_s
         dt = start - self._last_start
         self._last_start = start
-        if inputs.ft_stale_began:
-            ctl.reset()  # no old velocity may resume when frames come back
-        rec = None
-        raw = ZERO
-        if self._rules.controller_may_step(inputs):
-            odom = inputs.odom if inputs.odom is not None else Odometry(start)
-            try:
-                rec = ctl.step(inputs.left, inputs.right, inputs.scan,
-                               dataclasses.replace(odom, stamp_s=start), dt,
-                               map_pose=self._io.read_map_pose())
-                raw = rec.command
-            except InputError:
-                self._counters.input_errors += 1  # dropped for this cycle, as the loop does
-        raw, cmd, gate = self._rules.apply(inputs, rec, raw)
-        sim.command(cmd)
-        ctl.command_sent(cmd)
-        self._rules.sent(cmd)
-        return (rec.shield.reason if rec is not None and rec.shield is not None else "-"), gate
+        out = decide_cycle(self._controller, self._inputs, self._rules, self._counters,
+                           self.sim.command, start, dt, self._io.read_map_pose)
+        rec = out.record
+        return (rec.shield.reason if rec is not None and rec.shield is not None else "-"), out.gate
 
     # ---- reward ------------------------------------------------------------------------------
     def _reward(self, pose0: Any, effort_ns: float,

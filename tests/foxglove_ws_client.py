@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import websockets
+from mcap.reader import make_reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
@@ -111,3 +112,12 @@ class FoxgloveClient:
     def decode(self, topic: str, data: bytes) -> Any:
         """A CDR message of `topic`, with the types of its advertised schema."""
         return self._store.deserialize_cdr(data, self.channels[topic]["schemaName"])
+
+
+def bag_channels(bag) -> dict[str, tuple[str, str, str]]:
+    """topic -> (schema name, schema encoding, schema text) of the run log's MCAP file."""
+    with open(bag / f"{bag.name}.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    return {c.topic: (summary.schemas[c.schema_id].name, summary.schemas[c.schema_id].encoding,
+                      summary.schemas[c.schema_id].data.decode())
+            for c in summary.channels.values()}

@@ -21,8 +21,7 @@ from walker.core.record import STATES
 pytest.importorskip("foxglove")
 pytest.importorskip("websockets")
 pytest.importorskip("rosbags")
-from foxglove_ws_client import FoxgloveClient  # noqa: E402
-from mcap.reader import make_reader  # noqa: E402
+from foxglove_ws_client import FoxgloveClient, bag_channels  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from walker.cli.sim_cmd import layout_path  # noqa: E402
@@ -50,14 +49,6 @@ def wait_for_url(lines: queue.Queue, seen: list[str]) -> str:
         seen.append(line)
         if (match := URL.search(line)) is not None:
             return match.group(0)
-
-
-def bag_channels(bag) -> dict[str, tuple[str, str, str]]:
-    with open(bag / f"{bag.name}.mcap", "rb") as f:
-        summary = make_reader(f).get_summary()
-    return {c.topic: (summary.schemas[c.schema_id].name, summary.schemas[c.schema_id].encoding,
-                      summary.schemas[c.schema_id].data.decode())
-            for c in summary.channels.values()}
 
 
 def test_sim_live_serves_the_run_logs_channels_to_a_foxglove_client(tmp_path):

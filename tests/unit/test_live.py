@@ -19,7 +19,7 @@ from walker.errors import WalkerError
 pytest.importorskip("foxglove")
 pytest.importorskip("websockets")
 pytest.importorskip("rosbags")
-from foxglove_ws_client import FoxgloveClient  # noqa: E402
+from foxglove_ws_client import FoxgloveClient, bag_channels  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 
 from walker.io.live_view import LiveServer  # noqa: E402
@@ -52,15 +52,6 @@ def feed(log: RunLog, driver, stop: threading.Event) -> None:
         log.command(t, rec.command)
         log.people(t, np.array([[3.0, 1.5]]), 0.23, 1.7)
         time.sleep(0.005)
-
-
-def bag_channels(bag) -> dict[str, tuple[str, str, str]]:
-    """topic -> (schema name, schema encoding, schema text) of the run log's MCAP file."""
-    with open(bag / f"{bag.name}.mcap", "rb") as f:
-        summary = make_reader(f).get_summary()
-    return {c.topic: (summary.schemas[c.schema_id].name, summary.schemas[c.schema_id].encoding,
-                      summary.schemas[c.schema_id].data.decode())
-            for c in summary.channels.values()}
 
 
 def bag_message(bag, topic: str) -> bytes:

@@ -94,8 +94,8 @@ class Shielded:
         shielded, command = self.safety.limit(requested, odometry, dt)
         if shielded.blind and mode == "external":
             mode = "blind"
-        state = getattr(rec, "state", "normal")
-        state = state if state in STATES else "normal"
+        reported = getattr(rec, "state", "normal")
+        state: State = next((s for s in STATES if s == reported), "normal")
         u_d = _number(rec, "u_d", requested.u_mps)
         omega_d = _number(rec, "omega_d", requested.omega_radps)
         return ControllerRecord(
@@ -104,7 +104,7 @@ class Shielded:
             selected=None, decided=False, decision_time_s=None, alpha=0.0, beta=0.0,
             phi_shared=0.0, kappa_shared=0.0,
             damping_ns_per_m=self.config.admittance.linear_damping_ns_per_m,
-            command=command, requested=requested, shield=shielded, raw_state=_state(state),
+            command=command, requested=requested, shield=shielded, raw_state=state,
             blind=shielded.blind,
         )
 
@@ -119,10 +119,6 @@ class Shielded:
             raise InputError(f"controller {self.name}: command ({cmd.u_mps}, "
                              f"{cmd.omega_radps}) is not finite")
         return cmd
-
-
-def _state(name: str) -> State:
-    return next(s for s in STATES if s == name)
 
 
 def _number(rec: Any, attr: str, default: float) -> float:

@@ -9,8 +9,8 @@ ground truth.
 Times. A walker log's header stamps are the loop's stamps moved onto the wall clock in integer
 nanoseconds (`walker.io.runlog`); `metadata.yaml`'s `custom_data` (`walker.wall_start_ns`,
 `walker.stamp_origin_ns`) maps them back. The records carry the exact float stamps of the
-messages the controller was stepped on (`in`), so `message_at(stamp)` finds each by its
-nanosecond key and hands it back with that exact stamp. A foreign bag's stamps are seconds
+messages the controller was stepped on (`in`), so `RecordedRun.scan_at(stamp)` finds a scan
+by its nanosecond key and hands it back with that exact stamp. A foreign bag's stamps are seconds
 since its first message.
 
 Bad input. A path that is not a bag, a bag without one of the sensor topics (the message lists
@@ -89,8 +89,6 @@ class RecordedRun:
     map: LoggedMap | None = None
     truth: list[tuple[float, float, float, float]] = field(default_factory=list)
     """The simulator's true pose (t, x, y, yaw), for figures only."""
-    origin_ns: int = 0
-    """Nanoseconds to subtract from a header stamp for the loop clock (in ns)."""
     scan_by_ns: dict[int, LaserScan] = field(default_factory=dict)
     """The scans by their stamp in integer ns of the loop clock (`walker.io.runlog.seconds_ns`
     of the loop's stamp), for an exact look-up."""
@@ -148,8 +146,9 @@ def _scan(stamp_s: float, msg: Any) -> LaserScan:
                      inten if inten.size == ranges.size else None)
 
 
-def _frames(rows: list[list[float]]) -> list[Wrench]:
-    return [Wrench(r[0], (r[1], r[2], r[3]), (r[4], r[5], r[6])) for r in rows]
+def wrench_from_row(row: list[float]) -> Wrench:
+    """A frame from its `[stamp, fx, fy, fz, tx, ty, tz]` row (`walker.io.runlog.wrench_row`)."""
+    return Wrench(row[0], (row[1], row[2], row[3]), (row[4], row[5], row[6]))
 
 
 def _map(msg: Any) -> LoggedMap:
@@ -229,14 +228,14 @@ def _read(p: Path, topics: ReplayTopics, custom: dict[str, str]) -> RecordedRun:
                 run.setup = json.loads(msg.data)
             elif topic == TOPIC_TARE:
                 tare = json.loads(msg.data)
-                run.tare = (_frames(tare["left"]), _frames(tare["right"]))
+                run.tare = ([wrench_from_row(r) for r in tare["left"]],
+                            [wrench_from_row(r) for r in tare["right"]])
             elif topic == TOPIC_MAP:
                 run.map = _map(msg)
             elif topic == TOPIC_GROUND_TRUTH:
                 pose = msg.pose.pose
                 run.truth.append((t, float(pose.position.x), float(pose.position.y),
                                   _yaw(pose.orientation)))
-        run.origin_ns = origin or 0
     for name, stream in (("left wrench", run.left), ("right wrench", run.right),
                          ("scan", run.scans), ("odometry", run.odoms)):
         if not stream:

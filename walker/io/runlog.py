@@ -179,6 +179,11 @@ class GridMap(Protocol):
     def origin(self) -> Pose2D: ...
 
 
+def wrench_row(w: Wrench) -> list[float]:
+    """A frame as `[stamp, fx, fy, fz, tx, ty, tz]`, for the JSON of the tare and the records."""
+    return [w.stamp_s, *w.force_n, *w.torque_nm]
+
+
 def seconds_ns(seconds: float) -> int:
     """Seconds as integer nanoseconds, whole seconds apart so that large values (wall-clock
     times) stay exact to the nanosecond; a stamp's key in the log (`walker.io.log_reader`)."""
@@ -627,11 +632,9 @@ class RunLog:
 
     def tare(self, stamp_s: float, left: list[Wrench], right: list[Wrench]) -> None:
         """The frames the tare used, to `/walker/tare`: `{"left": [...], "right": [...]}`, each
-        frame `[stamp, fx, fy, fz, tx, ty, tz]` (exact: JSON keeps every float64 digit)."""
-        def frames(ws: list[Wrench]) -> list[list[float]]:
-            return [[w.stamp_s, *w.force_n, *w.torque_nm] for w in ws]
-
-        text = json.dumps({"left": frames(left), "right": frames(right)},
+        frame a `wrench_row` (exact: JSON keeps every float64 digit)."""
+        text = json.dumps({"left": [wrench_row(w) for w in left],
+                           "right": [wrench_row(w) for w in right]},
                           separators=(",", ":"), allow_nan=False)
         self._write(TOPIC_TARE, self._epoch_ns(stamp_s), self._String(data=text))
 

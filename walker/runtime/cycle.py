@@ -49,7 +49,16 @@ def control_cycle(controller: LoopController, intake: SensorIntake, rules: Safet
                   dt: float, read_map_pose: Callable[[], Pose2D | None] | None = None
                   ) -> CycleOutcome:
     """Read, step, gate and send one cycle at time `start`, `dt` after the previous one."""
-    inputs = intake.read(start)
+    return decide_cycle(controller, intake.read(start), rules, counters, send, start, dt,
+                        read_map_pose)
+
+
+def decide_cycle(controller: LoopController, inputs: CycleInputs, rules: SafetyRules,
+                 counters: SafetyCounters, send: Callable[[Command], Any], start: float,
+                 dt: float, read_map_pose: Callable[[], Pose2D | None] | None = None
+                 ) -> CycleOutcome:
+    """`control_cycle` on inputs already read at `start` (the Gymnasium environment reads
+    them for its observation first)."""
     if inputs.ft_stale_began:
         controller.reset()  # no old velocity may resume when frames come back
     rec: ControllerRecord | None = None

@@ -13,7 +13,7 @@ import queue
 import threading
 from typing import Any
 
-from walker.core.messages import Wrench
+from walker.io.runlog import wrench_row
 from walker.runtime.cycle import CycleOutcome
 from walker.runtime.robot_io import RobotIO, SupportsGroundTruth
 
@@ -62,13 +62,9 @@ def stepped_on(out: CycleOutcome) -> dict[str, Any]:
     log's wrench topics carry a pair at one stamp), the scan's stamp (its message is in the
     log), the odometry `[stamp, v, omega, x, y, yaw]` and the map pose (null: none)."""
     inputs, pose = out.inputs, out.map_pose
-
-    def frame(w: Wrench | None) -> list[float] | None:
-        return None if w is None else [w.stamp_s, *w.force_n, *w.torque_nm]
-
     return {
-        "left": frame(inputs.left),
-        "right": frame(inputs.right),
+        "left": wrench_row(inputs.left) if inputs.left is not None else None,
+        "right": wrench_row(inputs.right) if inputs.right is not None else None,
         "scan": inputs.scan.stamp_s if inputs.scan is not None else None,
         # The odometry whole: its yaw does not survive a quaternion bit for bit.
         "odom": ([odom.stamp_s, odom.v_mps, odom.omega_radps, odom.x_m, odom.y_m, odom.yaw_rad]

@@ -34,8 +34,9 @@ from walker.control.loading import DEFAULT, make_controller
 from walker.core.config import WalkerConfig, build_dataclass, config_from_dict
 from walker.core.messages import Command, LaserScan, Odometry, Pose2D, Wrench
 from walker.core.record import STATES, ControllerRecord
+from walker.core.selection import branch_of
 from walker.errors import InputError
-from walker.io.log_reader import RecordedRun
+from walker.io.log_reader import RecordedRun, wrench_from_row
 from walker.runtime.cycle import control_cycle
 from walker.runtime.intake import SensorIntake
 from walker.runtime.loop_config import SafetyConfig
@@ -45,7 +46,8 @@ from walker.world.maps import OccupancyMap, load_map
 
 RATE_HZ = 100.0
 STRAIGHT_BAND_RAD = 0.3
-"""|phi| of a decided cluster below which the decision is `straight` (as `walker sim`)."""
+"""|phi| of a decided cluster below which the decision is `straight` (as `walker sim`'s
+`DECISION_STRAIGHT_BAND_RAD`)."""
 
 M = TypeVar("M", Wrench, LaserScan, Odometry)
 
@@ -162,7 +164,7 @@ class ReplayResult:
             found, before = [], False
             for t, decided, phi in pairs:
                 if decided and not before and phi is not None:
-                    found.append(Decision(t, branch_of(phi), phi))
+                    found.append(Decision(t, branch_of(phi, STRAIGHT_BAND_RAD), phi))
                 before = decided
             return found
 
@@ -223,20 +225,8 @@ def _scan_at(run: RecordedRun, stamp_s: float | None) -> LaserScan | None:
     return scan
 
 
-def _frame(values: list[float] | None) -> Wrench | None:
-    if values is None:
-        return None
-    return Wrench(values[0], tuple(values[1:4]), tuple(values[4:7]))  # type: ignore[arg-type]
-
-
 def _same_decisions(a: list[Decision], b: list[Decision]) -> bool:
     return [(d.t_s, d.branch) for d in a] == [(d.t_s, d.branch) for d in b]
-
-
-def branch_of(phi_rad: float) -> str:
-    if abs(phi_rad) < STRAIGHT_BAND_RAD:
-        return "straight"
-    return "left" if phi_rad > 0 else "right"
 
 
 def replay_setup(run: RecordedRun, config: WalkerConfig | None,
@@ -330,7 +320,9 @@ def replay(run: RecordedRun, config: WalkerConfig | None = None, controller: str
                      None, None, j)
                 previous_t = tj
             inn = rec.get("in") or {}
-            io.left, io.right = _frame(inn.get("left")), _frame(inn.get("right"))
+            left_row, right_row = inn.get("left"), inn.get("right")
+            io.left = wrench_from_row(left_row) if left_row is not None else None
+            io.right = wrench_from_row(right_row) if right_row is not None else None
             io.scan = _scan_at(run, inn.get("scan"))
             odom = inn.get("odom")
             io.odom = Odometry(*odom) if odom else None
